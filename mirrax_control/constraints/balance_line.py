@@ -1,0 +1,63 @@
+"""Static balance with the paper's support line, Eq. (19)-(20).
+
+The support line passes through the wheel nearest the base link (smallest |y_b|), parallel to
+x_b. The support polygon is taken to lie on the CoM's side of the x_b axis, sigma = +1 when
+p_com,y >= 0 and -1 otherwise (the paper's alpha = -sigma, where its Fig. 4 changes sign). Then
+  h_b = d_b - sigma (p_com,y - p_w,y),
+d_b minus the CoM's signed distance from the line, positive towards the polygon. This is the
+geometric meaning of Eq. (19); its printed sign convention contradicts its own figures.
+
+Both legs towards +y_b (phi1 < 90 deg, phi2 > -90 deg): sigma = +1, the nearer inner wheel.
+Both legs towards -y_b (the paper's Q4, e.g. 120/-140 deg: wheel 2): sigma = -1, mirrored.
+One leg each way: the nearest wheel lies on the side opposite the CoM, so h_b = d_b - |p_com,y|
+- |p_w,y|, which is continuous where the CoM crosses the axis; it is violated near the straight
+line. The row is J_b v <= -eta_b h_b (Eq. 20); h_b depends on phi only. In the status, the
+family's first h is h_b itself (the support wheel's).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mirrax_control.constraints import Rows
+from mirrax_control.kinematics import KinematicState
+from mirrax_control.model import RobotModel
+from mirrax_control.params import ControllerParams
+
+
+def support_line(state: KinematicState, margin: float,
+                 band: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """h_b (Eq. 19) through each candidate wheel, gradients with respect to phi, wheel indices.
+
+    The first entry is the support wheel, the one nearest the base link; among equally near
+    wheels, the one with the smaller h_b, so that h_b is continuous where the CoM crosses the
+    axis. The others are the wheels within `band` (per wheel, m) of being nearest, which can
+    take over within one control step: their rows are kept too, so that the switch of the
+    support wheel between two samples cannot cross the constraint.
+    """
+    y = state.wheels[:, 1]
+    sigma = 1.0 if state.com[1] >= 0.0 else -1.0
+    h = margin - sigma * (state.com[1] - y)  # one value per wheel
+    gap = np.abs(y) - np.abs(y).min()
+    tied = np.flatnonzero(gap <= 1e-9)
+    w = int(tied[np.argmin(h[tied])])
+    others = np.flatnonzero((gap <= (band if band is not None else 0.0)) & (np.arange(4) != w))
+    wheels = np.concatenate([[w], others])
+    grad = -sigma * (state.com_jac[1][None, :] - state.wheels_jac[wheels, 1])
+    return h[wheels], grad, wheels
+
+
+class SupportLine:
+    name = "balance"
+
+    def __init__(self, model: RobotModel, params: ControllerParams) -> None:
+        self._margin, self._eta = params.balance_margin, params.eta_balance
+        # The gap between two wheels' |y_b| closes at most at (L_i + L_j) phi_dot_max.
+        reach = params.dt * float(np.max(params.u_lim[4:])) * model.wheel_distance
+        self._band = reach + reach.min()
+
+    def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
+        h, grad, wheels = support_line(state, self._margin, self._band)
+        g = np.zeros((len(h), 5))
+        g[:, 3:5] = grad
+        labels = tuple(f"balance:support_line:W{w + 1}" for w in wheels)
+        return Rows(g, np.full(len(h), -np.inf), -self._eta * h, h, labels)

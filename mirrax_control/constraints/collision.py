@@ -1,0 +1,52 @@
+"""Circle-circle collision avoidance, Eq. (14)-(18).
+
+For robot circle i and obstacle j: d_ij = r_i + r_j (+ margin) (Eq. 14),
+h_ij = d_ij^2 - |p_obs_j - p_c_i|^2 (Eq. 15), and the row 2 (p_obs_j - p_c_i)^T J_c_i v <= -eta_o h_ij
+(Eq. 17-18).
+
+Culling, exact: with the rate limits on, v = A^+ u with |u_k| <= u_lim_k, so circle i moves at
+most s_i = sum_k |(J_c_i A^+)[:, k]| u_lim_k, and the row's left side is at most 2 |p_obs - p_c| s_i.
+A pair with eta_o (dist^2 - d^2) > 2 dist s_i can therefore never bind: dropping it leaves the
+feasible set, and so the command, unchanged.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mirrax_control.constraints import Rows
+from mirrax_control.kinematics import KinematicState
+from mirrax_control.model import RobotModel
+from mirrax_control.params import ControllerParams
+
+
+class CircleCollision:
+    name = "collision"
+
+    def __init__(self, model: RobotModel, params: ControllerParams) -> None:
+        self._radius = model.circle_radius
+        self._margin = params.collision_margin
+        self._eta = params.eta_collision
+        self._u_lim = params.u_lim
+        self._cull = params.cull_obstacles and params.enable_rate_limits
+
+    def circle_speed_bound(self, state: KinematicState) -> np.ndarray:
+        """s_i: the fastest circle i can move within the rate limits, (n_c,)."""
+        m = state.circles_jac @ state.a_pinv  # (n_c, 2, 6): circle velocity per unit u_k
+        return np.linalg.norm(m, axis=1) @ self._u_lim
+
+    def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
+        if len(obstacles) == 0:
+            return Rows.empty()
+        diff = obstacles[None, :, :2] - state.circles[:, None, :]  # (n_c, n_o, 2)
+        dist2 = np.einsum("ijk,ijk->ij", diff, diff)
+        d = self._radius[:, None] + obstacles[None, :, 2] + self._margin
+        h = d * d - dist2
+        if self._cull:
+            bound = 2.0 * np.sqrt(dist2) * self.circle_speed_bound(state)[:, None]
+            ci, oj = np.nonzero(self._eta * -h <= bound)
+        else:
+            ci, oj = np.indices(h.shape).reshape(2, -1)
+        g = 2.0 * np.einsum("pk,pkn->pn", diff[ci, oj], state.circles_jac[ci])
+        labels = tuple(f"collision:c{i}-o{j}" for i, j in zip(ci.tolist(), oj.tolist()))
+        hij = h[ci, oj]
+        return Rows(g, np.full(len(ci), -np.inf), -self._eta * hij, hij, labels)

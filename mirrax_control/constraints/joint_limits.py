@@ -1,0 +1,28 @@
+"""Leg joint limits, Eq. (11)-(13): eta_phi (phi_l - phi) <= phi_dot <= eta_phi (phi_u - phi).
+
+h of each row is the larger of phi - phi_u and phi_l - phi (<= 0 inside the limits).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mirrax_control.constraints import Rows
+from mirrax_control.kinematics import KinematicState
+from mirrax_control.model import RobotModel
+from mirrax_control.params import ControllerParams
+
+B = np.array([[0.0, 0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0]])  # phi_dot = B v
+LABELS = ("joint:phi1", "joint:phi2")
+
+
+class JointLimits:
+    name = "joint"
+
+    def __init__(self, model: RobotModel, params: ControllerParams) -> None:
+        self._lower, self._upper = model.joint_lower, model.joint_upper
+        self._eta = params.eta_joint
+
+    def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
+        phi = state.q[3:5]
+        h = np.maximum(phi - self._upper, self._lower - phi)
+        return Rows(B, self._eta * (self._lower - phi), self._eta * (self._upper - phi), h, LABELS)

@@ -1,0 +1,168 @@
+"""The driver's bus I/O through dynamixel_sdk (PortHandler, Protocol 2.0, GroupSync*).
+
+Every SDK call goes through `_io`, which turns a vanished port (pyserial/OS errors) into
+PortLost; a missing or bad status packet is a BusError naming the servo and the register.
+"""
+from __future__ import annotations
+
+import os
+import termios
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import TypeVar
+
+import serial
+from dynamixel_sdk import (
+    COMM_SUCCESS,
+    GroupSyncRead,
+    GroupSyncWrite,
+    PacketHandler,
+    PortHandler,
+)
+
+from mirrax_control.dynamixel import control_table as ct
+
+T = TypeVar("T")
+
+
+class BusError(RuntimeError):
+    """A transaction failed (no, corrupt or error status packet)."""
+
+
+class PortLost(BusError):
+    """The serial port could not be opened or disappeared."""
+
+
+class SyncReadError(BusError):
+    """A Sync Read stopped at the first servo whose status packet was missing or corrupt."""
+
+    def __init__(self, message: str, dxl_id: int) -> None:
+        super().__init__(message)
+        self.dxl_id = dxl_id
+
+
+class DxlPort(PortHandler):
+    """PortHandler whose status timeout uses the real USB latency instead of a fixed 16 ms."""
+
+    def __init__(self, port_name: str, latency_ms: float, margin_ms: float) -> None:
+        super().__init__(port_name)
+        self.latency_ms = latency_ms
+        self.margin_ms = margin_ms
+
+    def setPacketTimeout(self, packet_length: int) -> None:  # SDK method name
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = (self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms
+                               + self.margin_ms)
+
+
+class DxlBus:
+    def __init__(self, port: str, baudrate: int, latency_ms: float = 16.0,
+                 margin_ms: float = 4.0) -> None:
+        self.port_name = port
+        self.baudrate = baudrate
+        self._port = DxlPort(port, latency_ms, margin_ms)
+        self._ph = PacketHandler(2.0)
+
+    def open(self) -> None:
+        try:
+            ok = self._port.setBaudRate(self.baudrate)
+        except (OSError, serial.SerialException, termios.error) as exc:
+            raise PortLost(f"cannot open port {self.port_name}: {exc}") from exc
+        if not ok:
+            raise PortLost(f"cannot open port {self.port_name}: baud rate {self.baudrate} "
+                           "is not supported by dynamixel_sdk")
+
+    def close(self) -> None:
+        try:
+            if self._port.is_open:
+                self._port.closePort()
+        except (OSError, serial.SerialException, termios.error):
+            pass
+        self._port.is_open = False
+
+    def _io(self, call: Callable[[], T]) -> T:
+        try:
+            return call()
+        except (OSError, serial.SerialException, termios.error, TypeError, AttributeError) as exc:
+            self._port.is_using = False
+            raise PortLost(f"port {self.port_name} failed: {exc}") from exc
+
+    def _check(self, what: str, result: int, error: int) -> None:
+        if result != COMM_SUCCESS:
+            raise BusError(f"{what}: {self._ph.getTxRxResult(result)}")
+        if error & ~ct.ERROR_ALERT:
+            raise BusError(f"{what}: {self._ph.getRxPacketError(error)}")
+
+    def ping(self, dxl_id: int) -> int:
+        """Model number of `dxl_id`."""
+        model, result, error = self._io(lambda: self._ph.ping(self._port, dxl_id))
+        self._check(f"ping of servo ID {dxl_id} on {self.port_name} at {self.baudrate} baud",
+                    result, error)
+        return model
+
+    def read(self, dxl_id: int, reg: ct.Register) -> int:
+        data, result, error = self._io(
+            lambda: self._ph.readTxRx(self._port, dxl_id, reg.address, reg.size))
+        self._check(f"read of {reg.name} ({reg.address}) from servo ID {dxl_id}", result, error)
+        return ct.decode(reg, data, reg.address)
+
+    def write(self, dxl_id: int, reg: ct.Register, value: int) -> None:
+        data = list(ct.to_unsigned(value, reg.size).to_bytes(reg.size, "little"))
+        result, error = self._io(
+            lambda: self._ph.writeTxRx(self._port, dxl_id, reg.address, reg.size, data))
+        self._check(f"write of {reg.name} ({reg.address}) = {value} to servo ID {dxl_id}",
+                    result, error)
+
+    def reboot(self, dxl_id: int) -> None:
+        result, error = self._io(lambda: self._ph.reboot(self._port, dxl_id))
+        self._check(f"reboot of servo ID {dxl_id}", result, error)
+
+    def sync_write(self, reg: ct.Register, values: Mapping[int, int]) -> None:
+        """One Sync Write instruction (no status packets come back)."""
+        if not values:
+            return
+        group = GroupSyncWrite(self._port, self._ph, reg.address, reg.size)
+        for dxl_id, value in values.items():
+            group.addParam(dxl_id, list(ct.to_unsigned(value, reg.size).to_bytes(reg.size, "little")))
+        result = self._io(group.txPacket)
+        self._check(f"sync write of {reg.name}", result, 0)
+
+    def sync_read(self, address: int, length: int, ids: Iterable[int]) -> dict[int, bytes]:
+        """One Sync Read; raises BusError unless every servo answered."""
+        group = GroupSyncRead(self._port, self._ph, address, length)
+        for dxl_id in ids:
+            group.addParam(dxl_id)
+        if not group.data_dict:
+            return {}
+        result = self._io(group.txRxPacket)
+        if result != COMM_SUCCESS:  # the SDK stops at the first failed servo, leaving it empty
+            failed = next((i for i, data in group.data_dict.items() if not data), -1)
+            raise SyncReadError(f"sync read of {length} bytes at {address}: status of servo ID "
+                                f"{failed}: {self._ph.getTxRxResult(result)}", failed)
+        return {dxl_id: bytes(data) for dxl_id, data in group.data_dict.items()}
+
+    def read_block(self, dxl_id: int, address: int, length: int) -> bytes:
+        data, result, error = self._io(
+            lambda: self._ph.readTxRx(self._port, dxl_id, address, length))
+        self._check(f"read of {length} bytes at {address} from servo ID {dxl_id}", result, error)
+        return bytes(data)
+
+
+def usb_latency_timer(port: str, want_ms: int = 1) -> tuple[int | None, str, bool]:
+    """Set the USB serial latency timer of `port` to `want_ms` where permitted.
+
+    Returns (latency in ms or None for a non-USB device, message, whether to warn).
+    """
+    tty = os.path.basename(os.path.realpath(port))
+    path = Path("/sys/bus/usb-serial/devices") / tty / "latency_timer"
+    if not path.exists():
+        return None, f"{port} ({tty}) is not a USB serial device (no {path}): latency timer skipped", False
+    current = int(path.read_text().strip())
+    if current <= want_ms:
+        return current, f"USB latency timer of {port} is {current} ms", False
+    try:
+        path.write_text(f"{want_ms}\n")
+    except OSError:
+        return current, (f"USB latency timer of {port} is {current} ms, which adds up to "
+                         f"{2 * current} ms to every read; fix: echo {want_ms} | sudo tee {path}"), True
+    return want_ms, f"USB latency timer of {port} set from {current} to {want_ms} ms", False

@@ -1,0 +1,399 @@
+"""A chain of emulated XM430-W350 servos speaking Protocol 2.0 on a pseudo-terminal.
+
+The driver (or any dynamixel_sdk program) opens the pty slave, or the symlink made at `link`,
+as if it were a U2D2. Implemented: ping, read, write, sync read, sync write, reboot; status
+packets with the error field (alert bit 0x80 while a hardware error is set); the EEPROM lock
+while torque is on (access error 0x07); Status Return Level; Return Delay Time; the bus
+watchdog; simple dynamics. Fault injection: drop or corrupt status packets, silence a servo,
+set hardware error bits, add latency, close the pty and reopen it at the same link.
+
+CLI: mirrax-dxl-emulator --ids 1 2 3 4 5 6 --link /tmp/mirrax_dxl
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import select
+import signal
+import threading
+import time
+import tty
+from pathlib import Path
+from typing import Self
+
+from mirrax_control.dynamixel import control_table as ct
+from mirrax_control.dynamixel import protocol as pr
+
+_BY_BYTE: dict[int, ct.Register] = {
+    a: r for r in ct.REGISTERS for a in range(r.address, r.end)}
+_TICKS_PER_S_PER_UNIT = ct.VELOCITY_UNIT_RPM / 60.0 * ct.TICKS_PER_TURN
+_EXTENDED_RANGE = 1_048_575
+_GOALS = (ct.GOAL_VELOCITY, ct.GOAL_POSITION)
+
+
+class Servo:
+    """Control table and simple dynamics of one servo. Not thread-safe: the Emulator locks."""
+
+    def __init__(self, dxl_id: int, position: int = 2048) -> None:
+        self.table = bytearray(ct.TABLE_SIZE)
+        for reg in ct.REGISTERS:
+            self._set(reg, reg.initial)
+        self._set(ct.ID, dxl_id)
+        self.position = float(position)  # ticks, continuous
+        self.last_instruction = time.monotonic()
+        self.silent = False
+        self._update_present(0)
+
+    @property
+    def dxl_id(self) -> int:
+        return self.get(ct.ID)
+
+    def get(self, reg: ct.Register) -> int:
+        return ct.decode(reg, self.table, 0)
+
+    def _set(self, reg: ct.Register, value: int) -> None:
+        self.table[reg.address:reg.end] = ct.to_unsigned(value, reg.size).to_bytes(reg.size, "little")
+
+    def error_byte(self, error: int = 0) -> int:
+        return error | (ct.ERROR_ALERT if self.get(ct.HARDWARE_ERROR_STATUS) else 0)
+
+    def set_hardware_error(self, bits: int) -> None:
+        self._set(ct.HARDWARE_ERROR_STATUS, bits)
+        if bits & self.get(ct.SHUTDOWN):
+            self._set(ct.TORQUE_ENABLE, 0)
+
+    def read(self, address: int, length: int) -> tuple[int, bytes]:
+        if length < 1 or address + length > ct.TABLE_SIZE:
+            return ct.ERROR_ACCESS, b""
+        return 0, bytes(self.table[address:address + length])
+
+    def write(self, address: int, data: bytes) -> int:
+        """Apply a write atomically; return the Protocol 2.0 error number (0 = accepted)."""
+        values: dict[ct.Register, int] = {}
+        for a in range(address, address + len(data)):
+            reg = _BY_BYTE.get(a)
+            if reg is None or not reg.writable:
+                return ct.ERROR_ACCESS
+            if reg.address < address or reg.end > address + len(data):
+                return ct.ERROR_DATA_LENGTH
+            if reg.eeprom and self.get(ct.TORQUE_ENABLE):
+                return ct.ERROR_ACCESS  # EEPROM lock while torque is on
+            raw = int.from_bytes(data[reg.address - address:reg.end - address], "little")
+            values[reg] = ct.to_signed(raw, reg.size) if reg.signed else raw
+        for reg, value in values.items():
+            error = self._check(reg, value)
+            if error:
+                return error
+        for reg, value in values.items():
+            self._apply(reg, value)
+        return 0
+
+    def _check(self, reg: ct.Register, value: int) -> int:
+        if reg in _GOALS and self.get(ct.BUS_WATCHDOG) == -1:
+            return ct.ERROR_DATA_RANGE  # goals are read-only in bus watchdog error
+        if reg is ct.GOAL_VELOCITY and abs(value) > self.get(ct.VELOCITY_LIMIT):
+            return ct.ERROR_DATA_LIMIT
+        if reg is ct.GOAL_POSITION:
+            if self.get(ct.OPERATING_MODE) == ct.MODE_POSITION:
+                inside = self.get(ct.MIN_POSITION_LIMIT) <= value <= self.get(ct.MAX_POSITION_LIMIT)
+                return 0 if inside else ct.ERROR_DATA_LIMIT
+            return 0 if abs(value) <= _EXTENDED_RANGE else ct.ERROR_DATA_RANGE
+        ranges = {
+            ct.OPERATING_MODE: ct.OPERATING_MODES, ct.TORQUE_ENABLE: (0, 1), ct.LED: (0, 1),
+            ct.STATUS_RETURN_LEVEL: (0, 1, 2), ct.BUS_WATCHDOG: range(128),
+            ct.RETURN_DELAY_TIME: range(255), ct.VELOCITY_LIMIT: range(1024),
+            ct.MAX_POSITION_LIMIT: range(4096), ct.MIN_POSITION_LIMIT: range(4096),
+        }
+        allowed = ranges.get(reg)
+        return ct.ERROR_DATA_RANGE if allowed is not None and value not in allowed else 0
+
+    def _apply(self, reg: ct.Register, value: int) -> None:
+        if reg is ct.TORQUE_ENABLE and value and self.get(ct.HARDWARE_ERROR_STATUS):
+            return  # after a shutdown only a reboot lets torque back on
+        self._set(reg, value)
+        position_mode = self.get(ct.OPERATING_MODE) == ct.MODE_POSITION
+        if position_mode and (reg is ct.OPERATING_MODE or (reg is ct.TORQUE_ENABLE and value)):
+            self.position %= ct.TICKS_PER_TURN  # e-Manual: reset to within one turn
+        if reg is ct.BUS_WATCHDOG:
+            self.last_instruction = time.monotonic()
+
+    def reboot(self) -> None:
+        """RAM back to initial values, errors cleared, multi-turn count lost."""
+        for reg in ct.REGISTERS:
+            if (reg.writable and not reg.eeprom) or reg is ct.HARDWARE_ERROR_STATUS:
+                self._set(reg, reg.initial)
+        self.position %= ct.TICKS_PER_TURN
+        self._update_present(0)
+
+    def advance(self, dt: float, now: float) -> None:
+        """Integrate dt seconds of motion and run the bus watchdog."""
+        watchdog = self.get(ct.BUS_WATCHDOG)
+        torque = self.get(ct.TORQUE_ENABLE)
+        if torque and watchdog > 0 and now - self.last_instruction > watchdog * ct.WATCHDOG_UNIT_S:
+            self._set(ct.BUS_WATCHDOG, -1)
+            self._set(ct.GOAL_VELOCITY, 0)
+            self._set(ct.GOAL_POSITION, round(self.position))
+        velocity = 0
+        if torque and self.get(ct.OPERATING_MODE) == ct.MODE_VELOCITY:
+            velocity = self.get(ct.GOAL_VELOCITY)
+            self.position += velocity * _TICKS_PER_S_PER_UNIT * dt
+        elif torque:
+            limit = self.get(ct.PROFILE_VELOCITY) or self.get(ct.VELOCITY_LIMIT)
+            error = self.get(ct.GOAL_POSITION) - self.position
+            step = min(abs(error), limit * _TICKS_PER_S_PER_UNIT * dt)
+            if step > 0:
+                self.position += step if error > 0 else -step
+                velocity = round(limit if error > 0 else -limit) if step < abs(error) else 0
+        self._update_present(velocity)
+
+    def _update_present(self, velocity: int) -> None:
+        self._set(ct.PRESENT_VELOCITY, velocity)
+        self._set(ct.PRESENT_POSITION, round(self.position))
+        self._set(ct.PRESENT_CURRENT, velocity // 4)
+
+
+class Emulator:
+    """Servo chain on a pty, served by a background thread. Use start()/stop() or `with`."""
+
+    def __init__(self, ids: list[int], link: str | Path | None = None) -> None:
+        self.servos = {i: Servo(i) for i in ids}
+        self.link = Path(link) if link is not None else None
+        self.latency_s = 0.0
+        self.crc_errors = 0
+        self.rejected_writes: list[tuple[int, int, int]] = []  # (id, address, error)
+        self.lock = threading.RLock()
+        self._drop: list[int | None] = []
+        self._corrupt: list[int | None] = []
+        self._fds: tuple[int, int] | None = None
+        self.slave_name = ""
+        self._parser = pr.PacketParser()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_advance = time.monotonic()
+
+    @property
+    def port(self) -> str:
+        """What a driver should open: the link if one was given, else the pty slave."""
+        return str(self.link) if self.link is not None else self.slave_name
+
+    def __enter__(self) -> Self:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def start(self) -> None:
+        self._open_pty()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._serve, name="dxl-emulator", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self.close_port()
+
+    # --- fault injection and inspection -------------------------------------------------
+    def drop_status(self, count: int = 1, dxl_id: int | None = None) -> None:
+        """Do not send the next `count` status packets (of `dxl_id`, or of any servo)."""
+        with self.lock:
+            self._drop.extend([dxl_id] * count)
+
+    def corrupt_status(self, count: int = 1, dxl_id: int | None = None) -> None:
+        """Send the next `count` status packets with a wrong CRC."""
+        with self.lock:
+            self._corrupt.extend([dxl_id] * count)
+
+    def silence(self, dxl_id: int, silent: bool = True) -> None:
+        """A silent servo neither executes nor answers anything (cable cut)."""
+        with self.lock:
+            self.servos[dxl_id].silent = silent
+
+    def set_hardware_error(self, dxl_id: int, bits: int) -> None:
+        with self.lock:
+            self.servos[dxl_id].set_hardware_error(bits)
+
+    def value(self, dxl_id: int, reg: ct.Register) -> int:
+        with self.lock:
+            return self.servos[dxl_id].get(reg)
+
+    def close_port(self) -> None:
+        """Close the pty (the device disappears: the driver's I/O fails) and remove the link."""
+        with self.lock:
+            if self._fds is not None:
+                for fd in self._fds:
+                    os.close(fd)
+                self._fds = None
+            if self.link is not None and self.link.is_symlink():
+                self.link.unlink()
+
+    def reopen_port(self) -> None:
+        """A new pty at the same link path (the adapter was plugged back in)."""
+        with self.lock:
+            self.close_port()
+            self._open_pty()
+
+    # --- server ---------------------------------------------------------------------------
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo or newline translation before the client configures it
+        self._fds = (master, slave)  # keep the slave open: the master never sees a hang-up
+        self.slave_name = os.ttyname(slave)
+        self._parser = pr.PacketParser()
+        if self.link is not None:
+            tmp = self.link.with_name(self.link.name + ".tmp")
+            tmp.unlink(missing_ok=True)
+            tmp.symlink_to(self.slave_name)
+            os.replace(tmp, self.link)
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            fds = self._fds
+            if fds is None:
+                self._stop.wait(0.002)
+                self._advance()
+                continue
+            try:
+                ready, _, _ = select.select([fds[0]], [], [], 0.002)
+                data = os.read(fds[0], 4096) if ready else b""
+            except (OSError, ValueError):  # closed under us by close_port
+                continue
+            self._advance()
+            replies: list[tuple[float, bytes]] = []
+            with self.lock:
+                for packet in self._parser.feed(data):
+                    replies.extend(self._handle(packet))
+            self._send(fds[0], replies)
+
+    def _advance(self) -> None:
+        with self.lock:
+            now = time.monotonic()
+            dt, self._last_advance = now - self._last_advance, now
+            for servo in self.servos.values():
+                if not servo.silent:
+                    servo.advance(dt, now)
+
+    def _send(self, fd: int, replies: list[tuple[float, bytes]]) -> None:
+        if replies and self.latency_s > 0:
+            time.sleep(self.latency_s)
+        for delay, frame in replies:
+            if delay > 0:
+                time.sleep(delay)
+            try:
+                os.write(fd, frame)
+            except OSError:
+                return
+
+    def _status(self, servo: Servo, error: int = 0, params: bytes = b"") -> list[tuple[float, bytes]]:
+        frame = pr.encode_status(servo.dxl_id, servo.error_byte(error), params)
+        if self._take(self._drop, servo.dxl_id):
+            return []
+        if self._take(self._corrupt, servo.dxl_id):
+            frame = frame[:-1] + bytes([frame[-1] ^ 0xFF])
+        return [(servo.get(ct.RETURN_DELAY_TIME) * ct.RETURN_DELAY_UNIT_S, frame)]
+
+    @staticmethod
+    def _take(queue: list[int | None], dxl_id: int) -> bool:
+        for i, target in enumerate(queue):
+            if target is None or target == dxl_id:
+                del queue[i]
+                return True
+        return False
+
+    def _handle(self, packet: pr.Packet) -> list[tuple[float, bytes]]:
+        target = self.servos.get(packet.dxl_id)
+        if target is not None and target.silent:
+            target = None
+        if not packet.crc_ok:
+            self.crc_errors += 1  # e-Manual error 0x03: "CRC of the sent Packet does not match"
+            return self._status(target, ct.ERROR_CRC) if target is not None else []
+        now = time.monotonic()
+        for servo in self.servos.values():
+            if not servo.silent:
+                servo.last_instruction = now
+        inst, params = packet.instruction, packet.params
+        if inst == pr.INST_SYNC_WRITE:
+            self._sync_write(params)
+            return []
+        if inst == pr.INST_SYNC_READ:
+            return self._sync_read(params)
+        if packet.dxl_id == pr.BROADCAST_ID:
+            return self._broadcast(inst, params)
+        if target is None:
+            return []
+        level = target.get(ct.STATUS_RETURN_LEVEL)
+        if inst == pr.INST_PING:
+            model = target.get(ct.MODEL_NUMBER).to_bytes(2, "little")
+            return self._status(target, 0, model + bytes([target.get(ct.FIRMWARE_VERSION)]))
+        if inst == pr.INST_READ and len(params) == 4:
+            error, data = target.read(int.from_bytes(params[:2], "little"),
+                                      int.from_bytes(params[2:], "little"))
+            return self._status(target, error, data) if level >= 1 else []
+        if inst == pr.INST_WRITE and len(params) > 2:
+            error = self._write(target, params)
+            return self._status(target, error) if level >= 2 else []
+        if inst == pr.INST_REBOOT:
+            reply = self._status(target) if level >= 2 else []
+            target.reboot()
+            return reply
+        return self._status(target, ct.ERROR_INSTRUCTION) if level >= 2 else []
+
+    def _write(self, servo: Servo, params: bytes) -> int:
+        address = int.from_bytes(params[:2], "little")
+        error = servo.write(address, params[2:])
+        if error:
+            self.rejected_writes.append((servo.dxl_id, address, error))
+        return error
+
+    def _broadcast(self, inst: int, params: bytes) -> list[tuple[float, bytes]]:
+        replies: list[tuple[float, bytes]] = []
+        for servo in self.servos.values():
+            if servo.silent:
+                continue
+            if inst == pr.INST_PING:
+                model = servo.get(ct.MODEL_NUMBER).to_bytes(2, "little")
+                replies += self._status(servo, 0, model + bytes([servo.get(ct.FIRMWARE_VERSION)]))
+            elif inst == pr.INST_WRITE and len(params) > 2:
+                self._write(servo, params)
+        return replies
+
+    def _sync_write(self, params: bytes) -> None:
+        address, length = int.from_bytes(params[:2], "little"), int.from_bytes(params[2:4], "little")
+        body = params[4:]
+        if length < 1 or len(body) % (length + 1):
+            return
+        for i in range(0, len(body), length + 1):
+            servo = self.servos.get(body[i])
+            if servo is not None and not servo.silent:
+                self._write(servo, address.to_bytes(2, "little") + body[i + 1:i + 1 + length])
+
+    def _sync_read(self, params: bytes) -> list[tuple[float, bytes]]:
+        address, length = int.from_bytes(params[:2], "little"), int.from_bytes(params[2:4], "little")
+        replies: list[tuple[float, bytes]] = []
+        for dxl_id in params[4:]:
+            servo = self.servos.get(dxl_id)
+            if servo is None or servo.silent or servo.get(ct.STATUS_RETURN_LEVEL) < 1:
+                continue
+            error, data = servo.read(address, length)
+            replies += self._status(servo, error, data)
+        return replies
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Emulated XM430-W350 chain on a pseudo-terminal")
+    parser.add_argument("--ids", type=int, nargs="+", default=[1, 2, 3, 4, 5, 6])
+    parser.add_argument("--link", default="/tmp/mirrax_dxl", help="symlink to the pty slave")
+    args = parser.parse_args(argv)
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    with Emulator(args.ids, args.link) as emulator:
+        print(f"emulating XM430-W350 IDs {args.ids} on {emulator.slave_name}, link {emulator.port}",
+              flush=True)
+        done.wait()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,90 @@
+"""The robot description: geometry, masses, collision circles and joint limits.
+
+Every number comes from config (robot.* of config/mirrax.yaml); nothing robot-specific is
+hard-coded in the kinematics or the constraints.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirrax_control import config as cfg
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A two-leg reconfigurable Mecanum robot. Arrays are indexed by wheel (4) or leg (2)."""
+
+    joint_x: np.ndarray            # (2,) leg joint positions on x_b (m)
+    wheel_leg: np.ndarray          # (4,) leg index 0 or 1 of each wheel
+    wheel_distance: np.ndarray     # (4,) wheel centre distance from its leg joint (m)
+    wheel_radius: float            # r (m)
+    roller_angle: np.ndarray       # (4,) gamma_i (rad)
+    base_mass: float
+    leg_mass: float
+    leg_com_distance: float
+    wheel_mass: float
+    circle_leg: np.ndarray         # (n_c,) -1 for a base circle, else the leg index 0 or 1
+    circle_offset: np.ndarray      # (n_c,) x_b of a base circle, or distance along the leg
+    circle_radius: np.ndarray      # (n_c,)
+    joint_lower: np.ndarray        # (2,) phi lower limits (rad)
+    joint_upper: np.ndarray        # (2,) phi upper limits (rad)
+    gear_ratio: np.ndarray         # (6,) motor turns per output turn, u order
+
+    @property
+    def total_mass(self) -> float:
+        return self.base_mass + 2 * self.leg_mass + len(self.wheel_leg) * self.wheel_mass
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> RobotModel:
+        """Build from flattened parameters (keys 'robot.*'); raises ConfigError naming the key."""
+        def arr(key: str, length: int | None = None, **kw: Any) -> np.ndarray:
+            return cfg.array(params, "robot." + key, length, **kw)
+
+        def num(key: str, **kw: Any) -> float:
+            return cfg.number(params, "robot." + key, **kw)
+
+        wheel_leg = arr("wheel_leg", 4)
+        if not set(wheel_leg.tolist()) <= {1.0, 2.0}:
+            raise cfg.ConfigError(f"robot.wheel_leg: each entry must be 1 or 2, got {wheel_leg.tolist()}")
+        base_x = arr("base_circle_x")
+        base_r = arr("base_circle_radius", len(base_x), low=0.0, low_open=True)
+        leg_d = arr("leg_circle_distance", low=0.0)
+        leg_r = arr("leg_circle_radius", len(leg_d), low=0.0, low_open=True)
+        lower, upper = arr("joint_lower", 2), arr("joint_upper", 2)
+        if np.any(lower >= upper):
+            raise cfg.ConfigError(
+                f"robot.joint_lower/joint_upper: lower must be below upper, got {lower.tolist()} "
+                f"and {upper.tolist()}")
+        return cls(
+            joint_x=arr("joint_x", 2),
+            wheel_leg=wheel_leg.astype(int) - 1,
+            wheel_distance=arr("wheel_distance", 4, low=0.0, low_open=True),
+            wheel_radius=num("wheel_radius", low=0.0, low_open=True),
+            roller_angle=_roller_angles(arr("roller_angle", 4)),
+            base_mass=num("base_mass", low=0.0),
+            leg_mass=num("leg_mass", low=0.0),
+            leg_com_distance=num("leg_com_distance", low=0.0),
+            wheel_mass=num("wheel_mass", low=0.0, low_open=True),
+            circle_leg=np.concatenate([np.full(len(base_x), -1), np.repeat([0, 1], len(leg_d))]),
+            circle_offset=np.concatenate([base_x, leg_d, leg_d]),
+            circle_radius=np.concatenate([base_r, leg_r, leg_r]),
+            joint_lower=lower,
+            joint_upper=upper,
+            gear_ratio=arr("gear_ratio", 6, low=0.0, low_open=True),
+        )
+
+
+def _roller_angles(gamma: np.ndarray) -> np.ndarray:
+    if np.any(np.abs(gamma) >= np.pi / 2 - 1e-3):
+        raise cfg.ConfigError(f"robot.roller_angle: each |gamma| must be below pi/2, got {gamma.tolist()}")
+    return gamma
+
+
+def load_model(path: str | Path | None = None) -> RobotModel:
+    """The robot model of a parameter file (default: the packaged config/mirrax.yaml)."""
+    return RobotModel.from_params(cfg.read_parameters(path))

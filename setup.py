@@ -1,0 +1,47 @@
+"""ament_python package mirrax_control (also installable with pip into a plain venv)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "mirrax_control"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml", "README.md"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/msg_docs", glob("msg_docs/*.md")),
+    ],
+    install_requires=["setuptools", "numpy", "osqp>=1.0", "pyyaml", "scipy", "matplotlib",
+                      "dynamixel-sdk>=4", "pyserial"],
+    extras_require={
+        # ROS 2 Jazzy from PyPI wheels, for a venv without /opt/ros/jazzy.
+        "ros": [f"ros-jazzy-{name}" for name in (
+            "rclpy[fastrtps]", "std-msgs", "geometry-msgs", "sensor-msgs", "nav-msgs",
+            "visualization-msgs", "diagnostic-msgs")],
+        "test": ["pytest", "ruff", "daqp", "colcon-core", "colcon-ros", "colcon-bash",
+                 "colcon-python-setup-py", "ros-jazzy-ament-package"],
+    },
+    zip_safe=True,
+    maintainer="mirrax_control developers",
+    maintainer_email="dev@mirrax-control.invalid",
+    description="Set-point controller (vector-field inequalities, one OSQP QP) for MIRRAX robots",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            f"setpoint_node = {PACKAGE}.nodes.setpoint_node:main",
+            f"mock_driver_node = {PACKAGE}.nodes.mock_driver_node:main",
+            f"driver_node = {PACKAGE}.nodes.driver_node:main",
+            f"mirrax-sim = {PACKAGE}.sim.cli:main",
+            f"mirrax-demo = {PACKAGE}.demo:main",
+            f"mirrax-bench = {PACKAGE}.bench.cli:main",
+            f"mirrax-dxl-emulator = {PACKAGE}.dynamixel.emulator:main",
+            f"mirrax-dxl-bench = {PACKAGE}.dynamixel.cycle_bench:main",
+        ],
+    },
+)
