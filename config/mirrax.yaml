@@ -45,3 +45,4 @@
       enable_collision: true
       enable_balance: true
       cull_obstacles: true                 # drop obstacle rows that provably cannot bind
+      backend: osqp                        # QP solver: osqp | daqp

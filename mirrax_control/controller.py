@@ -1,12 +1,9 @@
-"""The set-point controller of Eq. (3)-(4): one QP per control step, solved with OSQP.
+"""The set-point controller of Eq. (3)-(4): one QP per control step.
 
 Decision variable v = q_dot (5,) and u = A(q) v (see constraints/__init__.py): the objective
 ||A^+ u + eta q~||^2 + lambda ||u||^2 of Eq. (4) becomes ||v + eta q~||^2 + lambda ||A v||^2,
-with q~ = q - q_d (Eq. 3) and its theta component wrapped to (-pi, pi].
-
-One OSQP object is set up once with a dense, fixed sparsity pattern of `capacity` rows and
-updated in place every step (unused rows have infinite bounds); it is rebuilt only when the
-rows outgrow the capacity (many obstacles close by), which doubles it.
+i.e. 0.5 v'Pv + q'v with P = I + lambda A'A and q = eta q~ (halved), where q~ = q - q_d (Eq. 3)
+with its theta component wrapped to (-pi, pi]. The solver is chosen by `backend` (solvers.py).
 """
 from __future__ import annotations
 
@@ -15,18 +12,29 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
-from mirrax_control.constraints import Rows, build_families
+from mirrax_control.constraints import build_families
 from mirrax_control.kinematics import KinematicState, evaluate
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
+from mirrax_control.solvers import make_backend
 
-INF = 1e30  # OSQP's infinity
-FEASIBILITY_TOL = 1e-6  # allowed row violation of an accepted solution
-SETTINGS = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=4000,
-                warm_starting=True)
+FEASIBILITY_TOL = 1e-6  # allowed row violation of an accepted solution (relative to 1 + |G v|)
+ACTIVE_TOL = 1e-5       # a row within this of a bound is reported active
+_EYE = np.eye(5)
+
+
+@dataclass(frozen=True)
+class QP:
+    """min 0.5 v'Pv + q'v  s.t.  lower <= g v <= upper: the problem of one step."""
+
+    p: np.ndarray
+    q: np.ndarray
+    g: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    labels: tuple[str, ...]          # one per row
+    h: dict[str, np.ndarray]         # h(q) of each family's rows ('rate' rows: NaN)
 
 
 @dataclass(frozen=True)
@@ -35,16 +43,17 @@ class StepStatus:
     reason: str                    # why not ok ('' when ok)
     solver_status: str
     iterations: int
-    solve_time: float              # OSQP's own solve time (s)
+    solve_time: float              # the solver's own solve time (s)
     h: dict[str, np.ndarray]       # h(q) of every row, by family ('rate' has NaN: plain bounds)
     labels: tuple[str, ...]        # every row, in order
     active: tuple[str, ...]        # rows at their bound
-    step_time: float = 0.0         # the whole step (s)
+    solver_time: float = 0.0       # wall time of the solver call(s) in this step (s)
+    step_time: float = 0.0         # wall time of the whole step (s)
 
     def h_max(self, family: str) -> float:
         """Largest h of a family (-inf when it has no rows)."""
-        values = self.h.get(family, np.zeros(0))
-        return float(np.max(values)) if len(values) else -math.inf
+        values = self.h.get(family)
+        return float(np.max(values)) if values is not None and len(values) else -math.inf
 
 
 @dataclass(frozen=True)
@@ -72,39 +81,42 @@ def check_array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> 
     arr = np.asarray(value, dtype=float)
     if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
         raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name}: non-finite value in {arr.tolist()}")
     return arr
 
 
 class Controller:
-    def __init__(self, model: RobotModel, params: ControllerParams, capacity: int = 48) -> None:
+    def __init__(self, model: RobotModel, params: ControllerParams) -> None:
         self.model = model
         self.params = params
         self._families = build_families(model, params)
-        self._capacity = 0
-        self._solver: osqp.OSQP | None = None
-        self._reserve(capacity)
-
-    def _reserve(self, rows: int) -> None:
-        """(Re)build the solver with at least `rows` rows."""
-        capacity = max(rows, 2 * self._capacity)
-        pattern = sp.csc_matrix(np.ones((capacity, 5)))
-        p_pattern = sp.triu(sp.csc_matrix(np.ones((5, 5))), format="csc")
-        self._solver = osqp.OSQP()
-        self._solver.setup(p_pattern, np.zeros(5), pattern, np.full(capacity, -INF),
-                           np.full(capacity, INF), **SETTINGS)
-        self._capacity = capacity
-        self._p_rows, self._p_cols = p_pattern.nonzero()  # order of P's nonzeros in CSC
-        order = np.lexsort((self._p_rows, self._p_cols))
-        self._p_rows, self._p_cols = self._p_rows[order], self._p_cols[order]
+        self._backend = make_backend(params.backend)
 
     @property
     def capacity(self) -> int:
-        return self._capacity
+        """Rows the OSQP backend is set up for (0 for a dense backend)."""
+        return getattr(self._backend, "capacity", 0)
 
-    def rows(self, state: KinematicState, obstacles: np.ndarray) -> list[Rows]:
-        return [family.rows(state, obstacles) for family in self._families]
+    def assemble(self, q: np.ndarray, q_goal: np.ndarray,
+                 obstacles: np.ndarray | None = None) -> tuple[KinematicState, QP]:
+        """The kinematic state at q and the QP of the step (inputs checked as in step)."""
+        q = check_array("q", q, (5,))
+        q_goal = check_array("q_goal", q_goal, (5,))
+        obstacles = np.zeros((0, 3)) if obstacles is None else check_array("obstacles", obstacles,
+                                                                           (None, 3))
+        if (obstacles[:, 2] < 0.0).any():
+            raise ValueError(f"obstacles: negative radius in {obstacles[:, 2].tolist()}")
+        state = evaluate(self.model, q)
+        parts = [family.rows(state, obstacles) for family in self._families]
+        p = _EYE + self.params.damping * (state.a.T @ state.a) if self.params.damping else _EYE
+        qp = QP(p=p, q=self.params.eta * configuration_error(q, q_goal),
+                g=np.concatenate([r.g for r in parts]),
+                lower=np.concatenate([r.lower for r in parts]),
+                upper=np.concatenate([r.upper for r in parts]),
+                labels=tuple(label for r in parts for label in r.labels),
+                h={family.name: r.h for family, r in zip(self._families, parts)})
+        return state, qp
 
     def step(self, q: np.ndarray, q_goal: np.ndarray,
              obstacles: np.ndarray | None = None) -> StepResult:
@@ -114,71 +126,40 @@ class Controller:
         solver failure returns the safe command u = 0 with status.ok False and a reason.
         """
         start = time.perf_counter()
-        q = check_array("q", q, (5,))
-        q_goal = check_array("q_goal", q_goal, (5,))
-        obstacles = check_array("obstacles", np.zeros((0, 3)) if obstacles is None else obstacles,
-                                (None, 3))
-        if np.any(obstacles[:, 2] < 0.0):
-            raise ValueError(f"obstacles: negative radius in {obstacles[:, 2].tolist()}")
-        state = evaluate(self.model, q)
-        parts = self.rows(state, obstacles)
-        g = np.concatenate([r.g for r in parts])
-        lower = np.concatenate([r.lower for r in parts])
-        upper = np.concatenate([r.upper for r in parts])
-        labels = tuple(label for r in parts for label in r.labels)
-        h = {family.name: r.h for family, r in zip(self._families, parts)}
-        m = len(lower)
-        if m > self._capacity:
-            self._reserve(m)
-        a_full = np.zeros((self._capacity, 5))
-        a_full[:m] = g
-        l_full = np.full(self._capacity, -INF)
-        u_full = np.full(self._capacity, INF)
-        l_full[:m] = np.clip(lower, -INF, INF)
-        u_full[:m] = np.clip(upper, -INF, INF)
-        hessian = np.eye(5) + self.params.damping * state.a.T @ state.a
-        self._solver.update(q=self.params.eta * configuration_error(q, q_goal),
-                            Px=hessian[self._p_rows, self._p_cols],
-                            Ax=a_full.ravel(order="F"), l=l_full, u=u_full)
-        result = self._solver.solve()
-        info = result.info
-        v = np.asarray(result.x, dtype=float)
-        reason = self._check(info.status_val, v, g, lower, upper)
-        if not reason:
-            v = self._within_rate_limits(state, v)
-        ok = not reason
-        if not ok:
+        state, qp = self.assemble(q, q_goal, obstacles)
+        solve_start = time.perf_counter()
+        solution = self._backend.solve(qp.p, qp.q, qp.g, qp.lower, qp.upper)
+        solver_time = time.perf_counter() - solve_start
+        v = np.asarray(solution.x, dtype=float)
+        gv = qp.g @ v if solution.solved else None
+        reason = self._check(solution.solved, solution.status, v, gv, qp)
+        active: tuple[str, ...] = ()
+        if reason:
             v = np.zeros(5)
-        active = self._active(v, g, lower, upper, labels) if ok else ()
-        status = StepStatus(ok=ok, reason=reason, solver_status=info.status,
-                            iterations=int(info.iter), solve_time=float(info.solve_time), h=h,
-                            labels=labels, active=active, step_time=time.perf_counter() - start)
-        return StepResult(u=state.a @ v, q_dot=v, status=status, state=state)
-
-    def _check(self, status_val: int, v: np.ndarray, g: np.ndarray, lower: np.ndarray,
-               upper: np.ndarray) -> str:
-        """'' when v is a usable solution, else why not."""
-        if status_val not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
-            return f"solver: {osqp.SolverStatus(status_val).name}"
-        if not np.all(np.isfinite(v)):
-            return "solver: non-finite solution"
-        gv = g @ v
-        violation = max(float(np.max(lower - gv, initial=0.0)), float(np.max(gv - upper, initial=0.0)))
-        if violation > FEASIBILITY_TOL * (1.0 + float(np.max(np.abs(gv), initial=0.0))):
-            return f"solver: solution violates a constraint by {violation:.3g}"
-        return ""
-
-    def _within_rate_limits(self, state: KinematicState, v: np.ndarray) -> np.ndarray:
-        """Scale v by at most the solver tolerance so that |u_i| <= u_lim_i holds exactly."""
-        if not self.params.enable_rate_limits:
-            return v
-        ratio = float(np.max(np.abs(state.a @ v) / self.params.u_lim))
-        return v / ratio if ratio > 1.0 else v
+            u = np.zeros(6)
+        else:
+            u = state.a @ v
+            ratio = float(np.max(np.abs(u) / self.params.u_lim))
+            if self.params.enable_rate_limits and ratio > 1.0:  # within the tolerance of _check
+                v, u = v / ratio, u / ratio
+            tol = ACTIVE_TOL * (1.0 + np.abs(gv))
+            at_bound = (np.abs(gv - qp.upper) <= tol) | (np.abs(gv - qp.lower) <= tol)
+            active = tuple(qp.labels[i] for i in np.flatnonzero(at_bound))
+        status = StepStatus(ok=not reason, reason=reason, solver_status=solution.status,
+                            iterations=solution.iterations, solve_time=solution.solve_time,
+                            h=qp.h, labels=qp.labels, active=active, solver_time=solver_time,
+                            step_time=time.perf_counter() - start)
+        return StepResult(u=u, q_dot=v, status=status, state=state)
 
     @staticmethod
-    def _active(v: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-                labels: tuple[str, ...]) -> tuple[str, ...]:
-        gv = g @ v
-        tol = 1e-5 * (1.0 + np.abs(gv))
-        at_bound = (np.abs(gv - upper) <= tol) | (np.abs(gv - lower) <= tol)
-        return tuple(labels[i] for i in np.flatnonzero(at_bound))
+    def _check(solved: bool, status: str, v: np.ndarray, gv: np.ndarray | None, qp: QP) -> str:
+        """'' when v is a usable solution, else why not."""
+        if not solved:
+            return f"solver: {status}"
+        if not (np.isfinite(v).all() and np.isfinite(gv).all()):
+            return "solver: non-finite solution"
+        if len(gv):
+            violation = float(np.maximum(qp.lower - gv, gv - qp.upper).max())
+            if violation > FEASIBILITY_TOL * (1.0 + float(np.abs(gv).max())):
+                return f"solver: solution violates a constraint by {violation:.3g}"
+        return ""

@@ -14,11 +14,14 @@ Eq. (2): q_dot = A^+ u (A has full column rank, so A^+ = (A^T A)^-1 A^T).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mirrax_control.model import RobotModel
+
+_WHEELS = np.arange(4)
 
 
 def leg_direction(phi: np.ndarray) -> np.ndarray:
@@ -32,51 +35,76 @@ def rolling_direction(phi: np.ndarray) -> np.ndarray:
 
 
 def rotation(theta: float) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s], [s, c]])
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array(((c, -s), (s, c)))
+
+
+def _legs(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d and e of the two legs, (2, 2) each (row = leg): the trigonometry, once per q."""
+    c1, s1, c2, s2 = math.cos(phi[0]), math.sin(phi[0]), math.cos(phi[1]), math.sin(phi[1])
+    return np.array(((-s1, c1), (-s2, c2))), np.array(((c1, s1), (c2, s2)))
+
+
+def _wheels(model: RobotModel, d_leg: np.ndarray) -> np.ndarray:
+    return model.wheel_joint + model.wheel_distance[:, None] * d_leg[model.wheel_leg]
+
+
+def _wheels_jac(model: RobotModel, e_leg: np.ndarray) -> np.ndarray:
+    jac = np.zeros((4, 2, 2))
+    jac[_WHEELS, :, model.wheel_leg] = -model.wheel_distance[:, None] * e_leg[model.wheel_leg]
+    return jac
+
+
+def _com(model: RobotModel, d_leg: np.ndarray, e_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # Per leg, the first mass moment of its link and wheels along the leg; the joints' part is fixed.
+    com = model.leg_moment @ d_leg / model.total_mass
+    com[0] += model.joint_moment_x
+    return com, (-model.leg_moment / model.total_mass)[:, None].T * e_leg.T
+
+
+def _actuation(model: RobotModel, theta: float, d_leg: np.ndarray, e_leg: np.ndarray,
+               wheels: np.ndarray) -> np.ndarray:
+    leg = model.wheel_leg
+    d = d_leg[leg]
+    n = (e_leg[leg] + model.tan_roller[:, None] * d) / model.wheel_radius  # omega_i = n_i . v_i
+    a = model.actuation_template.copy()  # leg columns and the identity rows are constant
+    a[:4, 0:2] = n @ rotation(theta).T  # n_i^T R^T: body-frame velocity of the base
+    a[:4, 2] = n[:, 1] * wheels[:, 0] - n[:, 0] * wheels[:, 1]  # n_i . (z x p_i)
+    return a
+
+
+def _circles(model: RobotModel, q: np.ndarray, d_leg: np.ndarray,
+             e_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    leg = model.circle_leg_index
+    reach = model.circle_reach[:, None]
+    rot = rotation(q[2])
+    world = q[:2] + (model.circle_anchor + reach * d_leg[leg]) @ rot.T
+    jac = model.circle_jac_template.copy()  # the identity in x, y
+    jac[:, 0, 2] = q[1] - world[:, 1]  # R (z x c_b) = z x (R c_b)
+    jac[:, 1, 2] = world[:, 0] - q[0]
+    jac[model.circle_index, :, 3 + leg] = (-reach * e_leg[leg]) @ rot.T  # zero for base circles
+    return world, jac
 
 
 def wheel_positions(model: RobotModel, phi: np.ndarray) -> np.ndarray:
     """Wheel centres in b, (4, 2)."""
-    joints = np.stack([model.joint_x, np.zeros(2)], axis=-1)
-    leg = model.wheel_leg
-    return joints[leg] + model.wheel_distance[:, None] * leg_direction(np.asarray(phi)[leg])
+    return _wheels(model, _legs(phi)[0])
 
 
 def wheel_position_jacobian(model: RobotModel, phi: np.ndarray) -> np.ndarray:
     """d p_i / d phi in b, (4, 2, 2): [wheel, coordinate, leg]."""
-    jac = np.zeros((4, 2, 2))
-    leg = model.wheel_leg
-    jac[np.arange(4), :, leg] = -model.wheel_distance[:, None] * rolling_direction(np.asarray(phi)[leg])
-    return jac
+    return _wheels_jac(model, _legs(phi)[1])
 
 
 def center_of_mass(model: RobotModel, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """CoM in b (2,) and its Jacobian with respect to phi (2, 2)."""
-    phi = np.asarray(phi, dtype=float)
-    joints = np.stack([model.joint_x, np.zeros(2)], axis=-1)
-    links = joints + model.leg_com_distance * leg_direction(phi)
-    wheels = wheel_positions(model, phi)
-    com = (model.leg_mass * links.sum(axis=0) + model.wheel_mass * wheels.sum(axis=0))
-    link_jac = -model.leg_com_distance * rolling_direction(phi).T  # column j: d link_j / d phi_j
-    jac = model.leg_mass * link_jac + model.wheel_mass * wheel_position_jacobian(model, phi).sum(axis=0)
-    return com / model.total_mass, jac / model.total_mass
+    return _com(model, *_legs(phi))
 
 
 def actuation_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """A(q) of Eq. (1), (6, 5)."""
-    q = np.asarray(q, dtype=float)
-    phi = q[3:5]
-    p = wheel_positions(model, phi)
-    e = rolling_direction(phi[model.wheel_leg])
-    d = leg_direction(phi[model.wheel_leg])
-    n = (e + np.tan(model.roller_angle)[:, None] * d) / model.wheel_radius  # omega_i = n_i . v_i
-    a = np.zeros((6, 5))
-    a[:4, 0:2] = n @ rotation(q[2]).T
-    a[:4, 2] = n[:, 0] * -p[:, 1] + n[:, 1] * p[:, 0]  # n_i . (z x p_i)
-    a[np.arange(4), 3 + model.wheel_leg] = -model.wheel_distance / model.wheel_radius
-    a[4, 3] = a[5, 4] = 1.0
-    return a
+    d_leg, e_leg = _legs(q[3:5])
+    return _actuation(model, q[2], d_leg, e_leg, _wheels(model, d_leg))
 
 
 def pseudo_inverse(a: np.ndarray) -> np.ndarray:
@@ -92,22 +120,7 @@ def configuration_rate(model: RobotModel, q: np.ndarray, u: np.ndarray) -> np.nd
 def circle_positions(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Collision circle centres in the world frame (n_c, 2) and their Jacobians J_c (n_c, 2, 5)."""
     q = np.asarray(q, dtype=float)
-    phi = q[3:5]
-    leg = model.circle_leg
-    on_leg = leg >= 0
-    local = np.zeros((len(leg), 2))
-    local[~on_leg, 0] = model.circle_offset[~on_leg]
-    legs = leg[on_leg]
-    local[on_leg] = (np.stack([model.joint_x[legs], np.zeros(len(legs))], axis=-1)
-                     + model.circle_offset[on_leg, None] * leg_direction(phi[legs]))
-    rot = rotation(q[2])
-    world = q[:2] + local @ rot.T
-    jac = np.zeros((len(leg), 2, 5))
-    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
-    jac[:, :, 2] = np.stack([-local[:, 1], local[:, 0]], axis=-1) @ rot.T  # R (z x c_b)
-    dlocal = -model.circle_offset[on_leg, None] * rolling_direction(phi[legs])
-    jac[np.flatnonzero(on_leg), :, 3 + legs] = dlocal @ rot.T
-    return world, jac
+    return _circles(model, q, *_legs(q[3:5]))
 
 
 @dataclass(frozen=True)
@@ -127,10 +140,11 @@ class KinematicState:
 
 def evaluate(model: RobotModel, q: np.ndarray) -> KinematicState:
     q = np.asarray(q, dtype=float)
-    com, com_jac = center_of_mass(model, q[3:5])
-    circles, circles_jac = circle_positions(model, q)
-    a = actuation_matrix(model, q)
-    return KinematicState(
-        q=q, a=a, a_pinv=pseudo_inverse(a),
-        wheels=wheel_positions(model, q[3:5]), wheels_jac=wheel_position_jacobian(model, q[3:5]),
-        com=com, com_jac=com_jac, circles=circles, circles_jac=circles_jac)
+    d_leg, e_leg = _legs(q[3:5])
+    wheels = _wheels(model, d_leg)
+    a = _actuation(model, q[2], d_leg, e_leg, wheels)
+    com, com_jac = _com(model, d_leg, e_leg)
+    circles, circles_jac = _circles(model, q, d_leg, e_leg)
+    return KinematicState(q=q, a=a, a_pinv=pseudo_inverse(a), wheels=wheels,
+                          wheels_jac=_wheels_jac(model, e_leg), com=com, com_jac=com_jac,
+                          circles=circles, circles_jac=circles_jac)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,62 @@ class RobotModel:
     @property
     def total_mass(self) -> float:
         return self.base_mass + 2 * self.leg_mass + len(self.wheel_leg) * self.wheel_mass
+
+    @cached_property
+    def tan_roller(self) -> np.ndarray:
+        return np.tan(self.roller_angle)
+
+    @cached_property
+    def wheel_joint(self) -> np.ndarray:
+        """(4, 2) the base-frame position of each wheel's leg joint."""
+        return np.stack([self.joint_x[self.wheel_leg], np.zeros(len(self.wheel_leg))], axis=-1)
+
+    @cached_property
+    def circle_anchor(self) -> np.ndarray:
+        """(n_c, 2) base-frame centre of a base circle, or the joint of a leg circle."""
+        on_leg = self.circle_leg >= 0
+        x = np.where(on_leg, self.joint_x[np.maximum(self.circle_leg, 0)], self.circle_offset)
+        return np.stack([x, np.zeros(len(x))], axis=-1)
+
+    @cached_property
+    def circle_leg_index(self) -> np.ndarray:
+        """(n_c,) the leg of a leg circle, 0 for a base circle (whose reach is 0)."""
+        return np.maximum(self.circle_leg, 0)
+
+    @cached_property
+    def circle_index(self) -> np.ndarray:
+        return np.arange(len(self.circle_leg))
+
+    @cached_property
+    def circle_jac_template(self) -> np.ndarray:
+        jac = np.zeros((len(self.circle_leg), 2, 5))
+        jac[:, 0, 0] = jac[:, 1, 1] = 1.0
+        return jac
+
+    @cached_property
+    def leg_moment(self) -> np.ndarray:
+        """(2,) per leg, the first mass moment of its link and wheels along the leg (kg m)."""
+        wheels = np.bincount(self.wheel_leg, self.wheel_distance, minlength=2)
+        return self.leg_mass * self.leg_com_distance + self.wheel_mass * wheels
+
+    @cached_property
+    def joint_moment_x(self) -> float:
+        """x_b of the CoM part that does not move with the legs (links and wheels at their joints)."""
+        moment = self.leg_mass * self.joint_x.sum() + self.wheel_mass * self.wheel_joint[:, 0].sum()
+        return float(moment / self.total_mass)
+
+    @cached_property
+    def actuation_template(self) -> np.ndarray:
+        """A(q) without its base columns: the leg columns -L_i / r and the identity rows."""
+        a = np.zeros((6, 5))
+        a[np.arange(4), 3 + self.wheel_leg] = -self.wheel_distance / self.wheel_radius
+        a[4, 3] = a[5, 4] = 1.0
+        return a
+
+    @cached_property
+    def circle_reach(self) -> np.ndarray:
+        """(n_c,) distance along the leg of a leg circle, 0 for a base circle."""
+        return np.where(self.circle_leg >= 0, self.circle_offset, 0.0)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> RobotModel:

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from mirrax_control import config as cfg
+from mirrax_control.solvers import BACKENDS
 
 BALANCE_MODELS = ("support_line", "support_polygon")
 
@@ -31,6 +32,7 @@ class ControllerParams:
     enable_collision: bool
     enable_balance: bool
     cull_obstacles: bool
+    backend: str              # QP solver: osqp | daqp (solvers.py)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> ControllerParams:
@@ -57,6 +59,7 @@ class ControllerParams:
             enable_collision=flag("enable_collision"),
             enable_balance=flag("enable_balance"),
             cull_obstacles=flag("cull_obstacles"),
+            backend=cfg.choice(params, "controller.backend", BACKENDS),
         )
 
     def to_params(self) -> dict[str, Any]:

@@ -56,3 +56,14 @@ def build_families(model: RobotModel, params: ControllerParams) -> list[Constrai
         balance = SupportLine if params.balance_model == "support_line" else SupportPolygon
         families.append(balance(model, params))
     return families
+
+
+def balance_value(model: RobotModel, params: ControllerParams, state: KinematicState) -> float:
+    """h_b of the configured balance model at this state, whether or not the family is on:
+    the support wheel's h for support_line, the largest edge h for support_polygon."""
+    from mirrax_control.constraints.balance_line import support_line
+    from mirrax_control.constraints.balance_polygon import edge_margins
+
+    if params.balance_model == "support_line":
+        return float(support_line(state, params.balance_margin)[0][0])
+    return float(np.max(edge_margins(state, params.balance_margin)[0]))
