@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import termios
+import time
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import TypeVar
@@ -79,6 +80,16 @@ class DxlBus:
         except (OSError, serial.SerialException, termios.error):
             pass
         self._port.is_open = False
+
+    def drain(self, quiet_s: float = 0.02, limit_s: float = 0.5) -> None:
+        """Discard input until the line has been quiet for quiet_s (at most limit_s)."""
+        def run() -> None:
+            start = last = time.monotonic()
+            while time.monotonic() - last < quiet_s and time.monotonic() - start < limit_s:
+                if self._port.readPort(1024):
+                    last = time.monotonic()
+                time.sleep(0.001)
+        self._io(run)
 
     def _io(self, call: Callable[[], T]) -> T:
         try:
@@ -153,10 +164,10 @@ def usb_latency_timer(port: str, want_ms: int = 1) -> tuple[int | None, str, boo
 
     Returns (latency in ms or None for a non-USB device, message, whether to warn).
     """
-    tty = os.path.basename(os.path.realpath(port))
-    path = Path("/sys/bus/usb-serial/devices") / tty / "latency_timer"
+    device = os.path.realpath(port)
+    path = Path("/sys/bus/usb-serial/devices") / os.path.basename(device) / "latency_timer"
     if not path.exists():
-        return None, f"{port} ({tty}) is not a USB serial device (no {path}): latency timer skipped", False
+        return None, f"{port} ({device}) is not a USB serial device (no {path}): latency timer skipped", False
     current = int(path.read_text().strip())
     if current <= want_ms:
         return current, f"USB latency timer of {port} is {current} ms", False

@@ -26,6 +26,7 @@ JOINT_NAMES = ("wheel1", "wheel2", "wheel3", "wheel4", "phi1", "phi2")
 WHEELS = (0, 1, 2, 3)
 LEGS = (4, 5)
 HARDWARE_ERROR_ACTIONS = ("reboot", "torque_off", "report")
+INIT_ATTEMPTS = 3  # a start-up transaction may lose a packet like any other
 Log = Callable[[str, str], None]  # (level "info" | "warn" | "error", message)
 
 
@@ -94,14 +95,19 @@ class ServoChain:
         self.bus = bus
         try:
             for joint in range(6):
-                try:
-                    self.init_servo(joint)
-                except PortLost:
-                    raise
-                except BusError as exc:
-                    if strict:
+                for attempt in range(INIT_ATTEMPTS):
+                    try:
+                        self.init_servo(joint)
+                        break
+                    except PortLost:
                         raise
-                    self._mark_missing(joint, str(exc))
+                    except BusError as exc:
+                        if attempt + 1 < INIT_ATTEMPTS:
+                            bus.drain()  # a late status must not answer the retry
+                            continue
+                        if strict:
+                            raise
+                        self._mark_missing(joint, str(exc))
         except BusError:
             self.disconnect()
             raise

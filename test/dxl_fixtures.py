@@ -1,0 +1,87 @@
+"""Helpers for the Dynamixel tests: emulator on a temp link, driver_node subprocess, ROS probe.
+
+The lead's chain test can reuse them: `with emulated_bus(tmp_path) as emu, DriverProcess(...)`.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Self
+
+from mirrax_control.dynamixel.emulator import Emulator
+
+IDS = [1, 2, 3, 4, 5, 6]
+
+
+def wait_for(predicate: Callable[[], Any], timeout: float, poll: float = 0.01,
+             spin: Callable[[float], None] | None = None) -> Any:
+    """Poll `predicate` until truthy (returned) or `timeout` s pass (returns the last value)."""
+    deadline = time.monotonic() + timeout
+    value = predicate()
+    while not value and time.monotonic() < deadline:
+        if spin is not None:
+            spin(poll)
+        else:
+            time.sleep(poll)
+        value = predicate()
+    return value
+
+
+@contextmanager
+def emulated_bus(tmp_path: Path, ids: list[int] | None = None) -> Iterator[Emulator]:
+    """Emulator serving on a pty with a symlink at tmp_path/dxl."""
+    emulator = Emulator(ids or IDS, tmp_path / "dxl")
+    emulator.start()
+    try:
+        yield emulator
+    finally:
+        emulator.stop()
+
+
+def ros_env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1")
+    return env
+
+
+class DriverProcess:
+    """`python -m mirrax_control.nodes.driver_node` with parameters, output in a log file."""
+
+    def __init__(self, port: str, log_path: Path, domain_id: int, **params: Any) -> None:
+        args = [sys.executable, "-m", "mirrax_control.nodes.driver_node", "--ros-args",
+                "-p", f"port:={port}"]
+        for name, value in params.items():
+            text = str(value).replace(" ", "").lower() if isinstance(value, (bool, list)) else str(value)
+            args += ["-p", f"{name}:={text}"]
+        self.log_path = log_path
+        self._log = open(log_path, "w")  # noqa: SIM115 (closed in stop)
+        self.proc = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=ros_env(domain_id), cwd=Path(__file__).resolve().parents[1])
+
+    def output(self) -> str:
+        return self.log_path.read_text()
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT (as Ctrl-C), wait; kill if it does not stop. Returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout)
+        self._log.close()
+        return self.proc.returncode
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

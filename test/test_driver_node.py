@@ -1,0 +1,309 @@
+"""driver_node (subprocess, real DDS) against the emulated servo chain through dynamixel_sdk."""
+import math
+import os
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from dxl_fixtures import DriverProcess, emulated_bus, wait_for
+from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import SetParameters
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from mirrax_control.dynamixel import control_table as ct
+from mirrax_control.dynamixel.emulator import Emulator
+from mirrax_control.dynamixel.units import JointScale
+from mirrax_control.kinematics import configuration_rate
+from mirrax_control.model import load_model
+
+DOMAIN = 62
+SIGNS = [1, -1, 1, -1, 1, -1]
+OFFSETS = [0.0, 0.0, 0.0, 0.0, 0.5, -0.5]
+SCALES = [JointScale(s, 3.0, o) for s, o in zip(SIGNS, OFFSETS, strict=True)]
+WHEEL_IDS, LEG_IDS = [1, 2, 3, 4], [5, 6]
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+class Probe:
+    """A test node in its own context: command publishers, state/diagnostics subscribers."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN)
+        self.node = rclpy.create_node("driver_test_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.joint_state: JointState | None = None
+        self.odom: Odometry | None = None
+        self.diag: dict[str, DiagnosticStatus] = {}
+        self.joint_count = 0
+        self.node.create_subscription(JointState, "joint_states", self._on_joint, qos_profile_sensor_data)
+        self.node.create_subscription(Odometry, "odom", self._on_odom, qos_profile_sensor_data)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, QoSProfile(depth=10))
+        self.wheel_pub = self.node.create_publisher(
+            Float64MultiArray, "wheel_velocity_controller/commands", QoSProfile(depth=10))
+        self.leg_pub = self.node.create_publisher(
+            Float64MultiArray, "leg_position_controller/commands", QoSProfile(depth=10))
+        self.params = self.node.create_client(SetParameters, "/driver_node/set_parameters")
+
+    def _on_joint(self, msg: JointState) -> None:
+        self.joint_state, self.joint_count = msg, self.joint_count + 1
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self.odom = msg
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        self.diag.update({s.name: s for s in msg.status})
+
+    def spin(self, timeout: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def wait(self, predicate: Callable[[], object], timeout: float) -> object:
+        return wait_for(predicate, timeout, poll=0.01, spin=self.spin)
+
+    def drive(self, wheels: list[float] | None, legs: list[float] | None,
+              until: Callable[[], object], timeout: float) -> object:
+        """Publish the commands at 20 Hz (fresh for the driver) until `until` holds."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if wheels is not None:
+                self.wheel_pub.publish(Float64MultiArray(data=wheels))
+            if legs is not None:
+                self.leg_pub.publish(Float64MultiArray(data=legs))
+            end = time.monotonic() + 0.05
+            while time.monotonic() < end:
+                self.spin(0.01)
+            if until():
+                return True
+        return until()
+
+    def value(self, name: str, key: str) -> str | None:
+        status = self.diag.get(name)
+        return next((kv.value for kv in status.values if kv.key == key), None) if status else None
+
+    def set_param(self, name: str, value: object) -> bool:
+        assert self.params.wait_for_service(timeout_sec=5.0)
+        future = self.params.call_async(SetParameters.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        self.executor.spin_until_future_complete(future, timeout_sec=5.0)
+        return bool(future.done() and future.result().results[0].successful)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Emulator, DriverProcess, Probe]]:
+    tmp = tmp_path_factory.mktemp("driver")
+    with emulated_bus(tmp) as emulator:
+        # in-process emulator thread: allow for GIL hand-over delays in the status timeout
+        driver = DriverProcess(emulator.port, tmp / "driver.log", DOMAIN, direction_sign=SIGNS,
+                               position_offset=OFFSETS, timeout_margin_ms=20.0)
+        probe = Probe()
+        try:
+            if not probe.wait(lambda: probe.joint_count > 2 and probe.diag, 15.0):
+                pytest.fail("driver_node did not start:\n" + driver.output())
+            yield emulator, driver, probe
+        finally:
+            probe.close()
+            driver.stop()
+
+
+def bus_value(probe: Probe, key: str) -> str | None:
+    return probe.value("driver_node: bus", key)
+
+
+def test_startup_configures_servos(rig) -> None:
+    emulator, driver, _ = rig
+    for dxl_id in WHEEL_IDS + LEG_IDS:
+        mode = ct.MODE_VELOCITY if dxl_id in WHEEL_IDS else ct.MODE_EXTENDED_POSITION
+        assert emulator.value(dxl_id, ct.OPERATING_MODE) == mode
+        assert emulator.value(dxl_id, ct.RETURN_DELAY_TIME) == 0
+        assert emulator.value(dxl_id, ct.BUS_WATCHDOG) == 5  # 100 ms in 20 ms units
+        assert emulator.value(dxl_id, ct.TORQUE_ENABLE) == 1
+    assert emulator.value(1, ct.VELOCITY_LIMIT) == abs(SCALES[0].velocity_to_raw(1.6))
+    assert emulator.rejected_writes == []  # EEPROM written with torque off only
+    assert "not a USB serial device" in driver.output()
+
+
+def test_commands_reach_goals_in_servo_units(rig) -> None:
+    emulator, _, probe = rig
+    wheels, legs = [0.5, -0.8, 1.2, 0.3], [0.3, -0.4]
+    want_v = [SCALES[j].velocity_to_raw(w) for j, w in enumerate(wheels)]
+    want_p = [SCALES[4 + j].position_to_raw(p) for j, p in enumerate(legs)]
+    assert want_v[1] > 0 and want_v[3] < 0  # signs flipped by direction_sign
+
+    def goals_reached() -> bool:
+        return ([emulator.value(i, ct.GOAL_VELOCITY) for i in WHEEL_IDS] == want_v
+                and [emulator.value(i, ct.GOAL_POSITION) for i in LEG_IDS] == want_p)
+
+    def state_follows() -> bool:
+        js = probe.joint_state
+        return (js is not None and np.allclose(js.velocity[:4], wheels, atol=0.01)
+                and np.allclose(js.position[4:], legs, atol=0.01))
+
+    assert probe.drive(wheels, legs, goals_reached, 5.0)
+    assert probe.drive(wheels, legs, state_follows, 10.0), probe.joint_state
+    assert probe.joint_state.name == ["wheel1", "wheel2", "wheel3", "wheel4", "phi1", "phi2"]
+    p0 = np.array(probe.joint_state.position[:4])
+    probe.drive(wheels, legs, lambda: False, 0.5)
+    moved = np.array(probe.joint_state.position[:4]) - p0
+    assert np.all(np.sign(moved) == np.sign(wheels))
+
+
+def test_invalid_commands_are_rejected(rig) -> None:
+    emulator, driver, probe = rig
+    before = [emulator.value(i, ct.GOAL_VELOCITY) for i in WHEEL_IDS]
+    probe.drive([9.0, 9.0, 9.0], [0.1, math.nan], lambda: False, 0.3)
+    assert probe.wait(lambda: "data has 3 values" in driver.output() and "data[1] = nan" in driver.output(), 3.0)
+    out = driver.output()
+    assert "wheel_velocity_controller/commands: field data has 3 values, expected 4" in out
+    assert "leg_position_controller/commands: field data[1] = nan is not finite" in out
+    assert all(abs(v) < abs(SCALES[0].velocity_to_raw(9.0)) for v in before)
+    assert [emulator.value(i, ct.GOAL_VELOCITY) for i in WHEEL_IDS] in (before, [0, 0, 0, 0])
+    assert probe.wait(lambda: int(bus_value(probe, "rejected_commands") or 0) >= 2, 3.0)
+
+
+def test_stale_commands_stop_wheels(rig) -> None:
+    emulator, _, probe = rig
+    assert probe.drive([1.0] * 4, None, lambda: emulator.value(1, ct.GOAL_VELOCITY) != 0, 3.0)
+    last = time.monotonic()
+    probe.wheel_pub.publish(Float64MultiArray(data=[1.0] * 4))
+    stopped = probe.wait(lambda: all(emulator.value(i, ct.GOAL_VELOCITY) == 0 for i in WHEEL_IDS), 2.0)
+    elapsed = time.monotonic() - last
+    print(f"\nwheels stopped {elapsed * 1000:.0f} ms after the last command (timeout 200 ms + 20 ms cycle)")
+    assert stopped and elapsed < 0.2 + 0.02 + 0.15
+
+
+def test_lost_and_corrupt_status_packets_are_retried(rig) -> None:
+    emulator, _, probe = rig
+    for inject in (lambda: emulator.drop_status(1, dxl_id=3), lambda: emulator.corrupt_status(1, dxl_id=2)):
+        retries = int(bus_value(probe, "sync_read_retries"))
+        inject()
+        assert probe.wait(lambda r=retries: int(bus_value(probe, "sync_read_retries")) > r, 4.0)
+    assert int(probe.value("driver_node: wheel3 (ID 3)", "packet_errors")) >= 1
+    assert int(probe.value("driver_node: wheel2 (ID 2)", "packet_errors")) >= 1
+    count = probe.joint_count
+    assert probe.wait(lambda: probe.joint_count > count + 10, 3.0)
+    assert probe.diag["driver_node: wheel3 (ID 3)"].level == DiagnosticStatus.OK
+
+
+def test_silent_servo_is_reported_and_recovered(rig) -> None:
+    emulator, _, probe = rig
+    name = "driver_node: wheel3 (ID 3)"
+    emulator.silence(3)
+    assert probe.wait(lambda: probe.diag[name].level == DiagnosticStatus.ERROR
+                      and probe.value(name, "responding") == "False", 5.0)
+    count = probe.joint_count
+    assert probe.wait(lambda: probe.joint_count > count + 10, 3.0)  # the others go on
+    emulator.silence(3, False)
+    assert probe.wait(lambda: probe.value(name, "responding") == "True"
+                      and probe.diag[name].level == DiagnosticStatus.OK, 5.0)
+    assert emulator.value(3, ct.TORQUE_ENABLE) == 1
+
+
+def test_hardware_errors_torque_off_then_reboot(rig) -> None:
+    emulator, _, probe = rig
+    name = "driver_node: phi1 (ID 5)"
+    emulator.set_hardware_error(5, 0x04)
+    assert probe.wait(lambda: probe.diag[name].level == DiagnosticStatus.ERROR
+                      and "overheating" in probe.diag[name].message, 5.0)
+    assert probe.value(name, "hardware_error_bits") == "0x04"
+    assert emulator.value(5, ct.TORQUE_ENABLE) == 0
+    assert probe.set_param("on_hardware_error", "reboot")
+    assert not probe.set_param("on_hardware_error", "explode")
+    assert probe.wait(lambda: probe.diag[name].level == DiagnosticStatus.OK
+                      and int(probe.value(name, "reboots")) >= 1, 5.0)
+    assert emulator.value(5, ct.HARDWARE_ERROR_STATUS) == 0
+    assert emulator.value(5, ct.TORQUE_ENABLE) == 1
+
+
+def test_torque_parameter(rig) -> None:
+    emulator, _, probe = rig
+    assert probe.set_param("torque_enabled", False)
+    assert probe.wait(lambda: all(emulator.value(i, ct.TORQUE_ENABLE) == 0 for i in range(1, 7)), 3.0)
+    assert probe.set_param("torque_enabled", True)
+    assert probe.wait(lambda: all(emulator.value(i, ct.TORQUE_ENABLE) == 1 for i in range(1, 7)), 3.0)
+
+
+def test_reconnects_after_port_closes_and_reopens(rig) -> None:
+    emulator, _, probe = rig
+    emulator.close_port()
+    assert probe.wait(lambda: bus_value(probe, "connected") == "False", 5.0)
+    assert probe.diag["driver_node: bus"].level == DiagnosticStatus.ERROR
+    emulator.reopen_port()
+    assert probe.wait(lambda: bus_value(probe, "connected") == "True"
+                      and int(bus_value(probe, "reconnects")) >= 1, 10.0)
+    want = SCALES[0].velocity_to_raw(0.7)
+    assert probe.drive([0.7] * 4, None, lambda: emulator.value(1, ct.GOAL_VELOCITY) == want, 5.0)
+
+
+def test_cycle_time_reported(rig) -> None:
+    _, _, probe = rig
+    assert probe.wait(lambda: bus_value(probe, "cycle_time_p99_ms") not in (None, "nan"), 3.0)
+    median, p99 = float(bus_value(probe, "cycle_time_median_ms")), float(bus_value(probe, "cycle_time_p99_ms"))
+    print(f"\ncycle time (write + read of 6 servos, emulator): median {median:.2f} ms, p99 {p99:.2f} ms")
+    assert median < 15.0  # sanity only: timing on shared machines is noisy
+
+
+def test_odometry_follows_emulated_wheels(rig) -> None:
+    _, _, probe = rig
+    model = load_model()
+    legs = [0.3, -0.4]
+    assert probe.drive([0.0] * 4, legs, lambda: np.allclose(probe.joint_state.position[4:], legs, atol=0.01), 10.0)
+    probe.drive([0.0] * 4, legs, lambda: False, 0.2)
+    q0 = _odom_q(probe, legs)
+    wheels = [0.6, 0.2, -0.3, 0.5]
+    w0 = probe.joint_state.position[0]
+    probe.drive(wheels, legs, lambda: False, 1.0)
+    probe.drive([0.0] * 4, legs, lambda: abs(probe.joint_state.velocity[0]) < 1e-6, 2.0)
+    probe.drive([0.0] * 4, legs, lambda: False, 0.1)
+    duration = (probe.joint_state.position[0] - w0) / wheels[0]  # time the wheels really turned
+    q = q0.copy()
+    u = np.array(wheels + [0.0, 0.0])
+    for _ in range(200):
+        q = q + duration / 200 * configuration_rate(model, q, u)
+    got = _odom_q(probe, legs)
+    print(f"\nodometry {got[:3].round(4)} vs kinematics {q[:3].round(4)} after {duration:.2f} s")
+    assert np.allclose(got[:2], q[:2], atol=0.01)
+    assert got[2] == pytest.approx(q[2], abs=0.02)
+
+
+def _odom_q(probe: Probe, legs: list[float]) -> np.ndarray:
+    o = probe.odom
+    assert o.header.frame_id == "odom" and o.child_frame_id == "base_link"
+    theta = 2.0 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w)
+    return np.array([o.pose.pose.position.x, o.pose.pose.position.y, theta, *legs])
+
+
+def test_shutdown_stops_wheels_and_releases_torque(rig) -> None:
+    emulator, driver, probe = rig
+    probe.drive([0.5] * 4, None, lambda: emulator.value(1, ct.GOAL_VELOCITY) != 0, 3.0)
+    assert driver.stop() == 0, driver.output()
+    assert [emulator.value(i, ct.GOAL_VELOCITY) for i in WHEEL_IDS] == [0, 0, 0, 0]
+    assert [emulator.value(i, ct.TORQUE_ENABLE) for i in range(1, 7)] == [0] * 6
+
+
+def test_bad_parameters_and_port_exit_with_a_clear_message(tmp_path: Path) -> None:
+    cases = {
+        "ids": ({"ids": [1, 2, 3, 4, 5]}, 2, "parameter ids"),
+        "mode3": ({"leg_operating_mode": 3}, 2, "leg_operating_mode 3"),
+        "port": ({}, 1, str(tmp_path / "missing")),
+    }
+    procs = {k: DriverProcess(str(tmp_path / "missing"), tmp_path / f"{k}.log", DOMAIN + 1, **p)
+             for k, (p, _, _) in cases.items()}
+    for key, (_, code, text) in cases.items():
+        proc = procs[key]
+        proc.proc.wait(timeout=20)
+        assert proc.stop() == code, proc.output()
+        assert text in proc.output(), proc.output()
