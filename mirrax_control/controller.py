@@ -66,7 +66,9 @@ class StepResult:
 
 def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
     """To (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+    wrapped = np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+    # np.mod rounds to 2 pi for an argument just below 0 (angle just above pi): keep -pi out.
+    return wrapped + 2.0 * np.pi * (wrapped <= -np.pi)
 
 
 def configuration_error(q: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
@@ -78,7 +80,10 @@ def configuration_error(q: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
 
 def check_array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> np.ndarray:
     """As float array of the shape (None: any length); ValueError naming the argument."""
-    arr = np.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:  # ragged nesting, strings, None entries
+        raise ValueError(f"{name}: expected numbers of shape {shape}, got {value!r}") from exc
     if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
         raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
     if not np.isfinite(arr).all():

@@ -8,6 +8,7 @@ only when the rows outgrow the capacity, which then doubles.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import osqp
@@ -16,6 +17,10 @@ import scipy.sparse as sp
 INF = 1e30  # OSQP's infinity
 SETTINGS = {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True,
             "max_iter": 4000, "warm_starting": True}
+# Once a solve fails: a fresh, cold OSQP with a fixed rho and more iterations. ADMM with adaptive
+# rho can stall short of eps 1e-7 at max_iter on these QPs (about 3 % of the closed-loop steps of
+# random scenarios, and a robot stopped by the safe command meets the same QP again).
+RETRY_SETTINGS = {**SETTINGS, "adaptive_rho": False, "max_iter": 20000, "warm_starting": False}
 BACKENDS = ("osqp", "daqp")
 _N = 5
 
@@ -67,11 +72,32 @@ class OsqpBackend:
             self._solver.update(Px=p[self._p_index])
             self._p = p.copy()
         self._solver.update(q=q, Ax=self._a.ravel(), l=self._l, u=self._u)
-        result = self._solver.solve()
-        info = result.info
-        solved = info.status_val in (osqp.SolverStatus.OSQP_SOLVED,
-                                     osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-        return Solution(result.x, solved, info.status, int(info.iter), float(info.solve_time))
+        result = self._solver.solve(raise_error=False)
+        iterations, solve_time = int(result.info.iter), float(result.info.solve_time)
+        if not _solved(result):
+            result = self._retry(p, q, g, lower, upper)
+            iterations += int(result.info.iter)
+            solve_time += float(result.info.solve_time)
+        return Solution(result.x, _solved(result), result.info.status, iterations, solve_time)
+
+    def _retry(self, p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray,
+               upper: np.ndarray) -> Any:
+        """Solve again with RETRY_SETTINGS; warm-start the main solver from a solution."""
+        m = len(lower)
+        solver = osqp.OSQP()
+        solver.setup(sp.triu(sp.csc_matrix(p), format="csc"), q, sp.csc_matrix(g), self._l[:m],
+                     self._u[:m], **RETRY_SETTINGS)
+        result = solver.solve(raise_error=False)
+        if _solved(result):
+            y = np.zeros(self._capacity)
+            y[:m] = result.y
+            self._solver.warm_start(x=result.x, y=y)
+        return result
+
+
+def _solved(result: Any) -> bool:
+    return result.info.status_val in (osqp.SolverStatus.OSQP_SOLVED,
+                                      osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 
 
 class DaqpBackend:

@@ -42,8 +42,14 @@ def support_line(state: KinematicState, margin: float,
     w = int(tied[np.argmin(h[tied])])
     others = np.flatnonzero((gap <= (band if band is not None else 0.0)) & (np.arange(4) != w))
     wheels = np.concatenate([[w], others])
-    grad = -sigma * (state.com_jac[1][None, :] - state.wheels_jac[wheels, 1])
-    return h[wheels], grad, wheels
+    # A candidate across x_b from the support wheel takes over only as the CoM crosses x_b too
+    # (one leg each way: the nearest wheel is on the side opposite the CoM), so its row is h_b
+    # with the side flipped; with sigma's, its h would be > 0 and the QP infeasible.
+    side = np.where(y[wheels] >= 0.0, 1.0, -1.0)
+    sigmas = sigma * side * side[0]
+    h_rows = margin - sigmas * (state.com[1] - y[wheels])
+    grad = -sigmas[:, None] * (state.com_jac[1][None, :] - state.wheels_jac[wheels, 1])
+    return h_rows, grad, wheels
 
 
 class SupportLine:
@@ -60,4 +66,8 @@ class SupportLine:
         g = np.zeros((len(h), 5))
         g[:, 3:5] = grad
         labels = tuple(f"balance:support_line:W{w + 1}" for w in wheels)
-        return Rows(g, np.full(len(h), -np.inf), -self._eta * h, h, labels)
+        # A candidate (not yet the support wheel) may have h > 0 while h_b <= 0: its row only
+        # stops that h from growing, so that it never drives a balanced robot at rest.
+        upper = -self._eta * h
+        upper[1:] = -self._eta * np.minimum(h[1:], 0.0)
+        return Rows(g, np.full(len(h), -np.inf), upper, h, labels)

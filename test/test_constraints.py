@@ -1,0 +1,222 @@
+"""Constraint rows (Sec. IV-A): rate and joint limits by hand, the collision and balance rows
+against finite differences of their h, and the family selection by the enable flags."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from core_helpers import (
+    MODEL,
+    PARAMS,
+    central_diff,
+    circle_centres,
+    circle_radii,
+    com,
+    hull_margins,
+    q_of,
+    random_q,
+    wheel_centres,
+)
+
+from mirrax_control import kinematics as kin
+from mirrax_control.constraints import balance_value, build_families
+from mirrax_control.constraints.balance_line import support_line
+from mirrax_control.constraints.balance_polygon import edge_margins
+from mirrax_control.constraints.collision import CircleCollision
+from mirrax_control.constraints.joint_limits import JointLimits
+from mirrax_control.constraints.rate_limits import RateLimits
+
+NO_OBSTACLES = np.zeros((0, 3))
+
+
+def family(name: str, **changes: object):
+    params = PARAMS.replace(**changes) if changes else PARAMS
+    (found,) = [f for f in build_families(MODEL, params) if f.name == name]
+    return found
+
+
+def test_build_families_follows_the_flags() -> None:
+    names = [f.name for f in build_families(MODEL, PARAMS)]
+    assert names == ["rate", "joint", "collision", "balance"]
+    for flag, name in [("enable_rate_limits", "rate"), ("enable_joint_limits", "joint"),
+                       ("enable_collision", "collision"), ("enable_balance", "balance")]:
+        names = [f.name for f in build_families(MODEL, PARAMS.replace(**{flag: False}))]
+        assert name not in names and len(names) == 3
+
+
+def test_rate_rows_bound_u_itself() -> None:
+    q = random_q(np.random.default_rng(1))
+    s = kin.evaluate(MODEL, q)
+    r = RateLimits(PARAMS).rows(s, NO_OBSTACLES)
+    # G v = A v = u, so the rows are -u_lim <= u <= u_lim (Eq. 9).
+    np.testing.assert_allclose(r.g, kin.actuation_matrix(MODEL, q))
+    np.testing.assert_array_equal(r.lower, -PARAMS.u_lim)
+    np.testing.assert_array_equal(r.upper, PARAMS.u_lim)
+    assert np.isnan(r.h).all() and len(r.labels) == 6
+
+
+def test_joint_rows_by_hand() -> None:
+    params = PARAMS.replace(eta_joint=2.0)
+    s = kin.evaluate(MODEL, q_of(30.0, -170.0))
+    r = JointLimits(MODEL, params).rows(s, NO_OBSTACLES)
+    phi = np.radians([30.0, -170.0])
+    np.testing.assert_array_equal(r.g, [[0, 0, 0, 1, 0], [0, 0, 0, 0, 1]])
+    # eta_phi (phi_l - phi) <= phi_dot <= eta_phi (phi_u - phi), limits [0, 3.12] and [-3.12, 0].
+    np.testing.assert_allclose(r.lower, 2.0 * (np.array([0.0, -3.12]) - phi))
+    np.testing.assert_allclose(r.upper, 2.0 * (np.array([3.12, 0.0]) - phi))
+    # h is the nearer limit's violation: phi1 0.5236 from 0, phi2 0.1455 from -3.12.
+    np.testing.assert_allclose(r.h, [-phi[0], -3.12 - phi[1]])
+
+
+def random_obstacles(rng: np.random.Generator, q: np.ndarray, n: int) -> np.ndarray:
+    centres = circle_centres(q)
+    pick = rng.integers(len(centres), size=n)
+    return np.column_stack([centres[pick] + rng.normal(scale=0.15, size=(n, 2)),
+                            rng.uniform(0.02, 0.2, n)])
+
+
+def test_collision_rows_are_the_gradient_of_h() -> None:
+    rng = np.random.default_rng(11)
+    coll = family("collision", cull_obstacles=False, collision_margin=0.01, eta_collision=0.7)
+    radii = circle_radii()
+    for _ in range(40):
+        q = random_q(rng)
+        obstacles = random_obstacles(rng, q, 3)
+
+        def h_of(qq: np.ndarray, obs: np.ndarray = obstacles) -> np.ndarray:
+            # (n_c, n_o), Eq. (15), circles in the model's order
+            diff = obs[None, :, :2] - circle_centres(qq)[:, None]
+            d = radii[:, None] + obs[None, :, 2] + 0.01
+            return d**2 - (diff**2).sum(axis=-1)
+
+        r = coll.rows(kin.evaluate(MODEL, q), obstacles)
+        n_c = len(radii)
+        assert len(r.labels) == n_c * 3
+        fd = central_diff(h_of, q)  # (n_c, n_o, 5)
+        for k, label in enumerate(r.labels):
+            i, j = (int(part[1:]) for part in label.split(":")[1].split("-"))
+            assert r.h[k] == pytest.approx(h_of(q)[i, j], abs=1e-12)
+            # dh/dq v <= -eta h (Eq. 17): the row's coefficients are dh/dq.
+            np.testing.assert_allclose(r.g[k], fd[i, j], atol=1e-7)
+            assert r.upper[k] == pytest.approx(-0.7 * r.h[k])
+            assert r.lower[k] == -np.inf
+
+
+def test_collision_rows_without_obstacles_are_empty() -> None:
+    r = family("collision").rows(kin.evaluate(MODEL, np.zeros(5)), NO_OBSTACLES)
+    assert r.g.shape == (0, 5) and r.labels == ()
+
+
+def test_culling_drops_only_far_obstacles() -> None:
+    s = kin.evaluate(MODEL, np.zeros(5))
+    near = [0.35, 0.0, 0.05]   # 0.15 from the base circle at x_b = 0.2
+    far = [30.0, 30.0, 0.1]
+    r = CircleCollision(MODEL, PARAMS).rows(s, np.array([near, far]))
+    assert r.labels and all(label.endswith("-o0") for label in r.labels)
+    # Without rate limits there is no speed bound, so nothing may be culled.
+    r = CircleCollision(MODEL, PARAMS.replace(enable_rate_limits=False)).rows(s, np.array([near, far]))
+    assert len(r.labels) == 2 * len(circle_radii())
+
+
+def test_circle_speed_bound_is_an_upper_bound() -> None:
+    # No command within the rate limits moves a circle faster than the bound.
+    rng = np.random.default_rng(4)
+    coll = CircleCollision(MODEL, PARAMS)
+    for _ in range(10):
+        q = random_q(rng)
+        s = kin.evaluate(MODEL, q)
+        bound = coll.circle_speed_bound(s)
+        for _ in range(50):
+            u = PARAMS.u_lim * rng.choice([-1.0, 1.0], size=6)
+            speed = np.linalg.norm(s.circles_jac @ (s.a_pinv @ u), axis=1)
+            assert np.all(speed <= bound * (1 + 1e-12))
+
+
+def test_support_line_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(12)
+    band = np.full(4, 10.0)  # every wheel's row, so that every gradient is checked
+    checked = 0
+    for _ in range(200):
+        q = random_q(rng)
+
+        def h_of(phi: np.ndarray, base: np.ndarray = q[:3]) -> np.ndarray:
+            return support_line(kin.evaluate(MODEL, np.concatenate([base, phi])), 0.035, band)
+
+        eps = 1e-6
+        phi = q[3:5]
+        ends = [h_of(phi + d) for d in (np.array([eps, 0]), -np.array([eps, 0]),
+                                        np.array([0, eps]), -np.array([0, eps]))]
+        _, grad, wheels = h_of(phi)
+        if any(not np.array_equal(e[2], wheels) for e in ends) or abs(com(phi)[1]) < 1e-4:
+            continue  # the support wheel or the CoM's side switches within the step
+        fd = central_diff(lambda p: h_of(p)[0], phi, eps)
+        np.testing.assert_allclose(grad, fd, atol=1e-8)
+        checked += 1
+    assert checked > 150
+
+
+def test_support_line_value_by_hand() -> None:
+    # phi = (20, -50) deg: both legs towards +y_b, the nearest wheel is W3 (y = 0.1215 cos 50),
+    # and h_b = d_b - (y_com - y_W3).
+    phi = np.radians([20.0, -50.0])
+    h, _, wheels = support_line(kin.evaluate(MODEL, np.r_[0, 0, 0, phi]), 0.035)
+    assert wheels[0] == 2
+    assert h[0] == pytest.approx(0.035 - (com(phi)[1] - 0.1215 * np.cos(phi[1])), abs=1e-12)
+
+
+def test_support_line_band_keeps_wheels_about_to_take_over() -> None:
+    # W2 and W3 equally near at q = 0: both rows; far outer wheels: none.
+    _, _, wheels = support_line(kin.evaluate(MODEL, np.zeros(5)), 0.035, np.full(4, 0.01))
+    assert sorted(wheels.tolist()) == [1, 2]
+    rows = family("balance").rows(kin.evaluate(MODEL, q_of(10.0, -11.0)), NO_OBSTACLES)
+    assert {"balance:support_line:W2", "balance:support_line:W3"} <= set(rows.labels)
+
+
+def test_edge_margins_gradient_matches_finite_differences() -> None:
+    rng = np.random.default_rng(13)
+    checked = 0
+    for _ in range(200):
+        q = random_q(rng)
+
+        def margins(phi: np.ndarray, base: np.ndarray = q[:3]) -> tuple[np.ndarray, np.ndarray, list[str]]:
+            return edge_margins(kin.evaluate(MODEL, np.concatenate([base, phi])), 0.035)
+
+        eps = 1e-6
+        _, grad, labels = margins(q[3:5])
+        ends = [margins(q[3:5] + d)[2] for d in np.array([[eps, 0], [-eps, 0], [0, eps], [0, -eps]])]
+        if any(e != labels for e in ends):
+            continue  # the hull changes within the step
+        fd = central_diff(lambda p: margins(p)[0], q[3:5], eps)
+        np.testing.assert_allclose(grad, fd, atol=1e-8)
+        checked += 1
+    assert checked > 150
+
+
+@pytest.mark.parametrize("phi", [(40.0, -35.0), (44.21, -40.65), (86.8, -52.6), (60.0, -118.0)])
+def test_balance_rows_are_the_vfi_of_h(phi: tuple[float, float]) -> None:
+    s = kin.evaluate(MODEL, q_of(*phi))
+    for model_name in ("support_line", "support_polygon"):
+        params = PARAMS.replace(balance_model=model_name, eta_balance=1.7)
+        r = family("balance", balance_model=model_name, eta_balance=1.7).rows(s, NO_OBSTACLES)
+        h_b = balance_value(MODEL, params, s)
+        assert h_b == pytest.approx(r.h[0] if model_name == "support_line" else r.h.max())
+        assert np.all(r.lower == -np.inf)
+        np.testing.assert_array_equal(r.g[:, :3], 0.0)  # h_b depends on phi only
+        if model_name == "support_polygon":
+            np.testing.assert_allclose(r.upper, -1.7 * r.h)  # every edge: Eq. (20)
+        else:
+            # The support wheel's row is Eq. (20); a candidate's row never asks for more than
+            # keeping its h from growing, so v = 0 stays feasible while h_b <= 0.
+            assert r.upper[0] == pytest.approx(-1.7 * r.h[0])
+            np.testing.assert_allclose(r.upper[1:], -1.7 * np.minimum(r.h[1:], 0.0))
+        if h_b <= 0:
+            assert np.all(r.upper >= 0.0)
+
+
+def test_edge_margins_only_use_wheel_positions() -> None:
+    # The same margins from the independently computed wheel centres and CoM (scipy's Qhull).
+    rng = np.random.default_rng(14)
+    for _ in range(30):
+        q = random_q(rng)
+        h, _, _ = edge_margins(kin.evaluate(MODEL, q), 0.035)
+        np.testing.assert_allclose(np.sort(h), hull_margins(wheel_centres(q[3:5]), com(q[3:5]), 0.035),
+                                   atol=1e-10)

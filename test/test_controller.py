@@ -1,0 +1,383 @@
+"""Controller.step (Eq. 3-20): the reduced QP on v = q_dot against the paper's 6-variable QP,
+the constraints' effect on the command, culling, rate limits, failures, input checks, wrapping."""
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from core_helpers import (
+    MODEL,
+    PARAMS,
+    central_diff,
+    circle_centres,
+    circle_radii,
+    paper_qp,
+    q_of,
+    random_q,
+    wrap,
+)
+
+from mirrax_control import kinematics as kin
+from mirrax_control.constraints import build_families
+from mirrax_control.constraints.collision import CircleCollision
+from mirrax_control.controller import Controller, wrap_angle
+from mirrax_control.params import ControllerParams
+
+try:
+    from mirrax_control.solvers import BACKENDS
+except ImportError:  # a single built-in solver
+    BACKENDS = (None,)
+
+
+def with_backend(params: ControllerParams, backend: str | None) -> ControllerParams:
+    if backend is None:
+        return params
+    if backend == "daqp":
+        pytest.importorskip("daqp")
+    return params.replace(backend=backend)
+
+
+def all_h(params: ControllerParams, q: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+    """h of every VFI row (unculled); all <= 0 makes v = 0 feasible."""
+    state = kin.evaluate(MODEL, q)
+    rows = [f.rows(state, obstacles) for f in build_families(MODEL, params.replace(cull_obstacles=False))]
+    h = np.concatenate([r.h for r in rows])
+    return h[~np.isnan(h)]
+
+
+def nearby_obstacles(rng: np.random.Generator, q: np.ndarray, n: int, gap: tuple[float, float]) -> np.ndarray:
+    """n obstacles each a random gap outside a random robot circle."""
+    centres, radii = circle_centres(q), circle_radii()
+    out = []
+    for i in rng.integers(len(centres), size=n):
+        r_obs = rng.uniform(0.03, 0.15)
+        angle = rng.uniform(-np.pi, np.pi)
+        dist = radii[i] + r_obs + rng.uniform(*gap)
+        out.append([*(centres[i] + dist * np.array([np.cos(angle), np.sin(angle)])), r_obs])
+    return np.array(out).reshape(-1, 3)
+
+
+def feasible_cases(seed: int, n: int, params: ControllerParams = PARAMS
+                   ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """(q, goal, obstacles) with every h <= 0 at q (collision-free, balanced, in the limits)."""
+    rng = np.random.default_rng(seed)
+    found = 0
+    while found < n:
+        q = random_q(rng, margin=0.05)
+        obstacles = nearby_obstacles(rng, q, 3, (0.002, 0.08))
+        if np.any(all_h(params, q, obstacles) > 0):
+            continue
+        goal = q + rng.normal(scale=[1.0, 1.0, 1.0, 0.8, 0.8])
+        found += 1
+        yield q, goal, obstacles
+
+
+# --- the objective ------------------------------------------------------------------------------
+
+def test_unconstrained_step_is_the_error_dynamics() -> None:
+    # Small error, nothing binding: q_dot = -eta q~ (Eq. 3), u = A q_dot.
+    q = q_of(30.0, -40.0, x=0.2, y=-0.1, theta=0.4)
+    goal = q + np.array([1e-3, -2e-3, 1e-3, 2e-3, -1e-3])
+    r = Controller(MODEL, PARAMS).step(q, goal)
+    assert r.status.ok and r.status.reason == ""
+    np.testing.assert_allclose(r.q_dot, -PARAMS.eta * (q - goal), atol=1e-6)
+    np.testing.assert_allclose(r.u, kin.actuation_matrix(MODEL, q) @ r.q_dot, atol=1e-12)
+
+
+def test_damping_solves_the_regularised_normal_equations() -> None:
+    # min ||v + eta q~||^2 + lambda ||A v||^2 unconstrained: (I + lambda A'A) v = -eta q~.
+    q = q_of(30.0, -40.0)
+    goal = q + np.array([1e-3, -2e-3, 1e-3, 2e-3, -1e-3])
+    params = PARAMS.replace(damping=0.01)
+    r = Controller(MODEL, params).step(q, goal)
+    a = kin.actuation_matrix(MODEL, q)
+    expected = np.linalg.solve(np.eye(5) + 0.01 * a.T @ a, -PARAMS.eta * (q - goal))
+    np.testing.assert_allclose(r.q_dot, expected, atol=1e-6)
+    assert np.linalg.norm(r.q_dot + PARAMS.eta * (q - goal)) > 1e-4  # damping matters here
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("damping", [0.0, 0.02])
+def test_reduced_qp_matches_the_papers_full_qp(damping: float, backend: str | None) -> None:
+    # Kinematic feasibility by construction (u = A v) gives the same command as Eq. (4) with
+    # the equality (I - A A^+) u = 0 of Eq. (7) on a free u.
+    params = with_backend(PARAMS.replace(damping=damping), backend)
+    ctrl = Controller(MODEL, params)
+    active_rows = compared = 0
+    for q, goal, obstacles in feasible_cases(21, 25):
+        r = ctrl.step(q, goal, obstacles)
+        if not r.status.ok:
+            continue  # a solver failure: test_feasible_problems_are_solved_to_the_optimum
+        u_full = paper_qp(MODEL, params, q, goal, obstacles)
+        np.testing.assert_allclose(r.u, u_full, atol=1e-5)
+        active_rows += len(r.status.active)
+        compared += 1
+    assert compared >= 22
+    assert active_rows > compared  # constraints do bind in these cases
+
+
+def test_damping_changes_the_constrained_command() -> None:
+    # So that the damped comparison above is not the undamped one in disguise.
+    diffs = []
+    for q, goal, obstacles in feasible_cases(21, 10):
+        u0 = Controller(MODEL, PARAMS).step(q, goal, obstacles).u
+        u1 = Controller(MODEL, PARAMS.replace(damping=0.02)).step(q, goal, obstacles).u
+        diffs.append(np.max(np.abs(u0 - u1)))
+    assert max(diffs) > 1e-2
+
+
+# --- rate and joint limits ------------------------------------------------------------------------
+
+def objective(q: np.ndarray, goal: np.ndarray, v: np.ndarray) -> float:
+    err = q - goal
+    err[2] = wrap(err[2])
+    return float(np.sum((v + PARAMS.eta * err) ** 2))
+
+
+def test_rate_limits_saturate_the_far_goal() -> None:
+    # A far goal: some actuator at its limit, none beyond, and the command at least as good
+    # as the unconstrained direction -eta q~ scaled down into the limits.
+    rng = np.random.default_rng(7)
+    ctrl = Controller(MODEL, PARAMS.replace(enable_balance=False, enable_joint_limits=False))
+    for _ in range(20):
+        q = random_q(rng, margin=0.3)
+        goal = q + rng.normal(scale=2.0, size=5)
+        r = ctrl.step(q, goal)
+        assert r.status.ok
+        ratio = np.abs(r.u) / PARAMS.u_lim
+        assert ratio.max() == pytest.approx(1.0, abs=1e-6)
+        assert any(label.startswith("rate:") for label in r.status.active)
+        direction = -PARAMS.eta * (q - goal)
+        direction[2] = -PARAMS.eta * wrap(q[2] - goal[2])
+        scaled = direction / np.max(np.abs(kin.actuation_matrix(MODEL, q) @ direction) / PARAMS.u_lim)
+        assert objective(q, goal, r.q_dot) <= objective(q, goal, scaled) * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_commands_never_exceed_the_rate_limits(backend: str | None) -> None:
+    # Random q in the limits (balanced or not), random nearby obstacles (collision-free).
+    params = with_backend(PARAMS, backend)
+    ctrl = Controller(MODEL, params)
+    rng = np.random.default_rng(31)
+    n_ok = n = 0
+    while n < 150:
+        q = random_q(rng, margin=0.0)
+        obstacles = nearby_obstacles(rng, q, int(rng.integers(0, 6)), (0.001, 0.3))
+        if np.any(all_h(params.replace(enable_balance=False), q, obstacles) > 0):
+            continue
+        n += 1
+        goal = q + rng.normal(scale=[2.0, 2.0, 2.0, 1.5, 1.5])
+        r = ctrl.step(q, goal, obstacles)
+        assert np.all(np.isfinite(r.u)) and np.all(np.isfinite(r.q_dot))
+        assert np.max(np.abs(r.u) / params.u_lim) <= 1 + 1e-9
+        np.testing.assert_allclose(r.u, kin.actuation_matrix(MODEL, q) @ r.q_dot, atol=1e-12)
+        n_ok += r.status.ok
+    assert n_ok > 100
+
+
+def test_joint_limit_row_slows_the_leg_near_its_limit() -> None:
+    # phi1 0.1 rad below its upper limit 3.12, goal beyond: phi1_dot <= eta_phi (phi_u - phi1).
+    q = np.array([0.0, 0.0, 0.0, 3.02, -0.5])
+    params = PARAMS.replace(enable_balance=False, eta_joint=1.0)
+    r = Controller(MODEL, params).step(q, np.array([0.0, 0.0, 0.0, 3.5, -0.5]))
+    assert r.status.ok
+    assert r.q_dot[3] == pytest.approx(1.0 * (3.12 - 3.02), abs=1e-6)
+    assert "joint:phi1" in r.status.active
+    # Integrated, the leg approaches the limit and never crosses it.
+    ctrl = Controller(MODEL, params)
+    for _ in range(200):
+        q = q + params.dt * ctrl.step(q, np.array([0.0, 0.0, 0.0, 3.5, -0.5])).q_dot
+        assert q[3] <= 3.12
+    assert q[3] > 3.1
+
+
+# --- collision --------------------------------------------------------------------------------
+
+def h_collision(q: np.ndarray, obstacle: np.ndarray) -> np.ndarray:
+    """h (Eq. 15) of every robot circle against one obstacle, from independent geometry."""
+    d = circle_radii() + obstacle[2] + PARAMS.collision_margin
+    return d**2 - np.sum((obstacle[:2] - circle_centres(q)) ** 2, axis=1)
+
+
+def test_collision_row_binds_and_obeys_the_vfi() -> None:
+    # Base circle at x_b = 0.2 (r 0.07), an obstacle of r 0.05 at x = 0.35: h = 0.12^2 - 0.15^2.
+    q = np.zeros(5)
+    goal = np.array([1.0, 0, 0, 0, 0])
+    obstacle = np.array([0.35, 0.0, 0.05])
+    free = Controller(MODEL, PARAMS).step(q, goal)
+    r = Controller(MODEL, PARAMS).step(q, goal, obstacle[None])
+    assert r.status.ok
+    assert any(label.startswith("collision:") for label in r.status.active)
+    h = h_collision(q, obstacle)
+    assert h.max() == pytest.approx(0.12**2 - 0.15**2)
+    dh = central_diff(lambda s: h_collision(q + s[0] * r.q_dot, obstacle), np.zeros(1))[:, 0]
+    eta = PARAMS.eta_collision
+    near = int(np.argmax(h))
+    assert near == 4                                      # the base circle at x_b = 0.2
+    assert np.all(dh <= -eta * h + 1e-7)                  # dh/dt <= -eta h for every circle
+    assert dh[near] == pytest.approx(-eta * h[near], abs=1e-6)  # at the bound for the near one
+    assert r.q_dot[0] < free.q_dot[0] - 0.05              # slower than without the obstacle
+    # The near circle moves at (v_x, v_y + 0.2 theta_dot): 2 * 0.15 * v_x <= 0.5 (0.15^2 - 0.12^2).
+    assert r.q_dot[0] == pytest.approx(eta * (0.15**2 - 0.12**2) / (2 * 0.15), abs=1e-6)
+
+
+def test_collision_is_avoided_in_closed_loop() -> None:
+    # Drive at a goal behind obstacles; no circle may enter one at any sample.
+    ctrl = Controller(MODEL, PARAMS)
+    obstacles = np.array([[0.6, 0.05, 0.1], [0.2, 0.55, 0.08]])
+    q, goal = np.zeros(5), np.array([1.5, 0.3, 0.3, 0.3, -0.3])
+    for _ in range(300):
+        q = q + PARAMS.dt * ctrl.step(q, goal, obstacles).q_dot
+        for obstacle in obstacles:
+            assert h_collision(q, obstacle).max() <= 1e-9
+    assert q[0] > 0.8  # and it got past them
+
+
+def culling_radius(s: np.ndarray, d: np.ndarray, eta: float) -> np.ndarray:
+    """Distance beyond which eta (dist^2 - d^2) > 2 dist s, the culling test of collision.py."""
+    return (s + np.sqrt(s**2 + eta**2 * d**2)) / eta
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_culling_never_changes_the_command(backend: str | None) -> None:
+    params = with_backend(PARAMS, backend)
+    # The same QP either way: equal to the accuracy of the solver (OSQP's ADMM, eps 1e-7,
+    # occasionally leaves a few 1e-6 in u; an active-set solver is exact).
+    tol = 1e-5 if backend in (None, "osqp") else 1e-6
+    rng = np.random.default_rng(41)
+    with_cull = Controller(MODEL, params)
+    without = Controller(MODEL, params.replace(cull_obstacles=False))
+    coll = CircleCollision(MODEL, params)
+    radii = circle_radii()
+    trials = compared = culled = 0
+    while trials < 60:
+        q = random_q(rng, margin=0.05)
+        state = kin.evaluate(MODEL, q)
+        speed = coll.circle_speed_bound(state)
+        obstacles = [*nearby_obstacles(rng, q, 2, (0.005, 0.05))]
+        for i in rng.integers(len(radii), size=6):  # just outside / inside one circle's radius
+            r_obs = rng.uniform(0.03, 0.15)
+            reach = culling_radius(speed[i], radii[i] + r_obs, params.eta_collision)
+            angle = rng.uniform(-np.pi, np.pi)
+            dist = reach * (1 + rng.choice([-1, 1]) * rng.uniform(1e-4, 5e-3))
+            obstacles.append([*(state.circles[i] + dist * np.array([np.cos(angle), np.sin(angle)])), r_obs])
+        obstacles += [*np.column_stack([rng.uniform(-3, 3, (4, 2)), rng.uniform(0.05, 0.3, 4)])]
+        obstacles = np.array(obstacles)
+        if np.any(all_h(params, q, obstacles) > 0):
+            continue
+        trials += 1
+        goal = q + rng.normal(scale=[1.0, 1.0, 1.0, 0.8, 0.8])
+        a, b = with_cull.step(q, goal, obstacles), without.step(q, goal, obstacles)
+        culled += len(b.status.labels) - len(a.status.labels)
+        if a.status.ok and b.status.ok:  # else a solver failure, tested below
+            np.testing.assert_allclose(a.u, b.u, atol=tol)
+            compared += 1
+    assert compared >= 30  # solver failures: test_feasible_problems_are_solved_to_the_optimum
+    assert culled > 60 * 10  # culling did remove rows
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_feasible_problems_are_solved_to_the_optimum(backend: str | None) -> None:
+    # Every h <= 0 at q, so v = 0 satisfies every row: the step must succeed, and a command
+    # reported ok must be the QP's optimum (Eq. 4), not just some feasible point.
+    params = with_backend(PARAMS, backend)
+    ctrl = Controller(MODEL, params)
+    failures, off = [], []
+    for k, (q, goal, obstacles) in enumerate(feasible_cases(99, 120)):
+        r = ctrl.step(q, goal, obstacles)
+        if not r.status.ok:
+            failures.append((k, r.status.reason))
+            continue
+        error = float(np.max(np.abs(r.u - paper_qp(MODEL, params, q, goal, obstacles))))
+        if error > 1e-5:
+            off.append((k, r.status.solver_status, r.status.iterations, error))
+    assert not failures, f"failed steps: {failures}"
+    assert not off, f"ok but not the optimum (case, solver status, iterations, |du|): {off}"
+
+
+# --- failures and input checks ------------------------------------------------------------------
+
+def infeasible_cases() -> list[tuple[str, ControllerParams, np.ndarray, np.ndarray]]:
+    centre = circle_centres(np.zeros(5))[2]
+    return [
+        # An obstacle centred on a robot circle: row 0 . v <= -eta h < 0.
+        ("on-circle", PARAMS, np.zeros(5), np.array([[*centre, 0.05]])),
+        # Deep inside with a large gain: the escape speed exceeds the rate limits.
+        ("deep-inside", PARAMS.replace(eta_collision=1000.0), np.zeros(5),
+         np.array([[centre[0] + 0.02, centre[1], 0.05]])),
+        # The straight line with a large balance gain: unfolding fast enough is out of reach.
+        ("balance", PARAMS.replace(eta_balance=1000.0), q_of(90.0, -90.0), np.zeros((0, 3))),
+    ]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("case", infeasible_cases(), ids=lambda c: c[0])
+def test_infeasible_problem_fails_loudly_with_zero_command(case, backend: str | None) -> None:
+    _, params, q, obstacles = case
+    ctrl = Controller(MODEL, with_backend(params, backend))
+    r = ctrl.step(q, q + np.array([0.5, 0.2, 0.1, 0.1, -0.1]), obstacles)
+    assert not r.status.ok
+    assert r.status.reason
+    np.testing.assert_array_equal(r.u, np.zeros(6))
+    np.testing.assert_array_equal(r.q_dot, np.zeros(5))
+    # The same controller recovers on a feasible problem.
+    r = ctrl.step(q_of(10.0, -10.0), q_of(12.0, -12.0, x=0.001))
+    assert r.status.ok and r.status.reason == ""
+
+
+GOOD_Q = np.zeros(5)
+GOOD_OBS = np.array([[2.0, 2.0, 0.1]])
+
+
+@pytest.mark.parametrize("name, q, goal, obstacles", [
+    ("q", [0.0, 0.0, np.nan, 0.0, 0.0], GOOD_Q, GOOD_OBS),
+    ("q", [0.0, 0.0, 0.0, np.inf, 0.0], GOOD_Q, GOOD_OBS),
+    ("q", np.zeros(4), GOOD_Q, GOOD_OBS),
+    ("q", np.zeros((5, 1)), GOOD_Q, GOOD_OBS),
+    ("q", "abcde", GOOD_Q, GOOD_OBS),
+    ("q_goal", GOOD_Q, [0.0, np.nan, 0.0, 0.0, 0.0], GOOD_OBS),
+    ("q_goal", GOOD_Q, np.zeros(6), GOOD_OBS),
+    ("obstacles", GOOD_Q, GOOD_Q, np.array([[1.0, np.inf, 0.1]])),
+    ("obstacles", GOOD_Q, GOOD_Q, np.array([1.0, 1.0, 0.1])),
+    ("obstacles", GOOD_Q, GOOD_Q, np.zeros((2, 2))),
+    ("obstacles", GOOD_Q, GOOD_Q, np.array([[1.0, 1.0, -0.1]])),
+    ("obstacles", GOOD_Q, GOOD_Q, [[1.0, 1.0, 0.1], [1.0, 1.0]]),
+])
+def test_bad_input_raises_naming_the_argument(name: str, q, goal, obstacles) -> None:
+    with pytest.raises(ValueError, match=rf"^{name}\b(?!_goal)"):
+        Controller(MODEL, PARAMS).step(q, goal, obstacles)
+
+
+def test_no_obstacles_is_accepted() -> None:
+    ctrl = Controller(MODEL, PARAMS)
+    a = ctrl.step(GOOD_Q, q_of(0.0, 0.0, x=0.1))
+    b = ctrl.step(GOOD_Q, q_of(0.0, 0.0, x=0.1), np.zeros((0, 3)))
+    np.testing.assert_allclose(a.u, b.u, atol=1e-9)
+
+
+# --- angle wrapping ----------------------------------------------------------------------------
+
+def test_wrap_angle_lands_in_the_half_open_interval() -> None:
+    rng = np.random.default_rng(51)
+    for x in np.concatenate([rng.uniform(-20, 20, 500), [0.0, 1.0, -1.0]]):
+        w = float(wrap_angle(x))
+        assert -np.pi < w <= np.pi
+        assert w == pytest.approx(wrap(x), abs=1e-12)
+        assert (x - w) / (2 * np.pi) == pytest.approx(round((x - w) / (2 * np.pi)), abs=1e-9)
+    for x in (np.pi, -np.pi, 3 * np.pi, -3 * np.pi, np.nextafter(np.pi, 4.0), np.nextafter(-np.pi, -4.0)):
+        w = float(wrap_angle(x))
+        assert -np.pi < w <= np.pi, x
+    assert float(wrap_angle(-np.pi)) == pytest.approx(np.pi)
+    np.testing.assert_allclose(wrap_angle(np.array([2 * np.pi - 0.1, -2 * np.pi + 0.1])), [-0.1, 0.1])
+
+
+def test_turns_the_short_way_across_pi() -> None:
+    q = np.array([0.0, 0.0, -np.pi + 0.1, 0.0, 0.0])
+    goal = np.array([0.0, 0.0, np.pi - 0.1, 0.0, 0.0])
+    r = Controller(MODEL, PARAMS).step(q, goal)
+    # The goal is 0.2 rad clockwise (through -pi), not 2 pi - 0.2 counter-clockwise.
+    assert r.status.ok and r.q_dot[2] < 0
+    # Only the wrapped difference matters: the same command as turning from 0 to -0.2.
+    same = Controller(MODEL, PARAMS).step(np.zeros(5), np.array([0.0, 0.0, -0.2, 0.0, 0.0]))
+    np.testing.assert_allclose(r.u, same.u, atol=1e-7)
