@@ -46,3 +46,36 @@
       enable_balance: true
       cull_obstacles: true                 # drop obstacle rows that provably cannot bind
       backend: osqp                        # QP solver: osqp | daqp
+# Node-specific parameters (defaults; msg_docs/<node>.md describes each). `/**/name` matches the
+# node in any namespace.
+/**/setpoint_node:
+  ros__parameters:
+    rate_hz: 20.0                          # control rate (Hz); controller.dt must be 1 / rate_hz
+    input_timeout: 0.25                    # pose or joint_states older than this (s): safe command
+    pose_source: odom                      # odom (nav_msgs/Odometry) | pose (geometry_msgs/PoseStamped)
+    joint_names: [phi1, phi2]              # joint_states names of leg joints 1 and 2
+    world_frame: odom                      # frame of the pose, goals and obstacles
+    obstacles_file: ""                     # scenario YAML with static `obstacles: [{x, y, r}]`
+    initial_goal_legs: [0.0, 0.0]          # leg set-point (rad) until goal_legs
+    goal_tolerance_xy: 0.05                # reached: position error (m)
+    goal_tolerance_theta: 0.05             # reached: |yaw error| (rad)
+    goal_tolerance_legs: 0.05              # reached: each |leg error| (rad)
+    stall_time: 10.0                       # stalled: no progress for this long (s)
+    still_speed: 0.005                     # balance_limited: every |q_dot| below this
+    u_lim_max: [1.6, 1.6, 1.6, 1.6, 1.6, 1.6]  # hardware bound on controller.u_lim (rad/s)
+    diagnostics_period: 0.5                # s between /diagnostics (0: every cycle)
+    markers_period: 0.2                    # s between ~/markers (0: every cycle)
+/**/mock_driver_node:
+  ros__parameters:
+    rate_hz: 50.0                          # integration and publishing rate (Hz)
+    initial_q: [0.0, 0.0, 0.0, 0.0, 0.0]   # start [x, y, theta, phi1, phi2]
+    command_timeout: 0.2                   # older commands (s): wheels stop, legs hold
+    servo_time_constant: 0.01              # leg position servo tau (s)
+    rate_limit: [1.6, 1.6, 1.6, 1.6, 1.6, 1.6]  # actuator rate limits (rad/s)
+    wheel_slip: 0.0                        # fraction of the wheel rates lost to slip
+    noise_std: 0.0                         # measurement noise std (rad, rad/s, m)
+    seed: 0                                # of the noise
+    latency: 0.0                           # delay of joint_states, odom, pose (s)
+    publish_pose: false                    # also publish the true pose on pose
+    odom_frame: odom
+    base_frame: base_link

@@ -1,0 +1,272 @@
+"""mirrax-demo: the narrow-gap mission over real ROS 2 in one process.
+
+setpoint_node and mock_driver_node (standing in for the robot) run in one SingleThreadedExecutor
+on a private ROS_DOMAIN_ID with localhost-only discovery (rclpy's MultiThreadedExecutor costs more
+CPU for these short callbacks and, driven by spin_once, could not hold 20 Hz on a loaded machine); a mission node sends the scenario's obstacles
+(MarkerArray on `obstacles`) and set-points (goal_legs + goal_pose, the next one once within the
+current one's tolerance) as messages, prints a line a second, and writes a plot. Exit status 0
+when setpoint_node reports the final set-point reached, 1 on timeout, 2 on a bad option or file.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import random
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
+
+from mirrax_control import config as cfg
+from mirrax_control.config import ConfigError
+from mirrax_control.kinematics import evaluate
+from mirrax_control.model import RobotModel
+from mirrax_control.nodes.conversions import quaternion_from_yaw
+from mirrax_control.nodes.mock_driver_node import MockDriverNode
+from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC, SetpointNode
+from mirrax_control.params import ControllerParams
+from mirrax_control.sim.plot import plot_result
+from mirrax_control.sim.scenario import Scenario, load_scenario, load_setup
+from mirrax_control.sim.simulator import Measures, Schedule, SimResult, measure
+from mirrax_control.sim.summary import format_summary, summarize
+
+LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CONTROLLER_STATUS = "setpoint_node: controller"
+
+
+def default_scenario() -> Path:
+    return cfg.default_config_path().parent / "scenarios" / "narrow_gap.yaml"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="mirrax-demo", description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="scenario YAML (default: the packaged config/scenarios/narrow_gap.yaml)")
+    p.add_argument("--plot", type=Path, default=Path("demo.png"), help="plot file (default demo.png)")
+    p.add_argument("--timeout", type=float, default=180.0, help="give up after this long (s)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else random in 100-199)")
+    return p
+
+
+class Mission(Node):
+    """Sends obstacles and set-points, records the true state, reports progress."""
+
+    def __init__(self, scenario: Scenario, model: RobotModel, params: ControllerParams,
+                 context: Context) -> None:
+        super().__init__("mirrax_demo", context=context)
+        self.scenario, self.model, self.params = scenario, model, params
+        self.schedule = Schedule(scenario)
+        self.q: np.ndarray | None = None
+        self.status: dict[str, str] = {}
+        self.message = "no diagnostics yet"
+        self.wheels, self.leg_cmd = np.zeros(4), None
+        self.start: float | None = None
+        self.reached_at: float | None = None
+        self._sent: np.ndarray | None = None
+        self._next_print = 0.0
+        self.samples: list[tuple[float, np.ndarray, np.ndarray, int, Measures, np.ndarray]] = []
+        self.create_subscription(Float64MultiArray, "/mock_driver_node/true_q", self._on_q, 10)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        self.create_subscription(Float64MultiArray, WHEEL_TOPIC, self._on_wheels, 10)
+        self.create_subscription(Float64MultiArray, LEG_TOPIC, self._on_legs, 10)
+        self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
+        self.legs_pub = self.create_publisher(JointState, "goal_legs", 10)
+        self.obstacle_pub = self.create_publisher(MarkerArray, "obstacles", LATCHED)
+        self.obstacle_pub.publish(self._obstacle_markers())
+        self.create_timer(params.dt, self._on_timer)
+
+    def _obstacle_markers(self) -> MarkerArray:
+        markers = [Marker(action=Marker.DELETEALL)]
+        for j, (x, y, r) in enumerate(self.scenario.obstacles):
+            m = Marker(ns=self.scenario.name, id=j, type=Marker.CYLINDER, action=Marker.ADD)
+            m.header.frame_id = "odom"
+            m.pose.position.x, m.pose.position.y, m.pose.orientation.w = float(x), float(y), 1.0
+            m.scale.x = m.scale.y = 2.0 * float(r)
+            m.scale.z = 0.3
+            m.color.r, m.color.a = 1.0, 1.0
+            markers.append(m)
+        return MarkerArray(markers=markers)
+
+    def _on_q(self, msg: Float64MultiArray) -> None:
+        self.q = np.array(msg.data)
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == CONTROLLER_STATUS:
+                self.status = {kv.key: kv.value for kv in status.values}
+                self.message = status.message
+
+    def _on_wheels(self, msg: Float64MultiArray) -> None:
+        self.wheels = np.array(msg.data)
+
+    def _on_legs(self, msg: Float64MultiArray) -> None:
+        self.leg_cmd = np.array(msg.data)
+
+    @property
+    def ready(self) -> bool:
+        """The robot reports its state and setpoint_node waits for a goal, with every obstacle."""
+        return (self.q is not None and self.status.get("mode") == "waiting"
+                and self.status.get("obstacles") == str(len(self.scenario.obstacles)))
+
+    def _send(self, goal: np.ndarray) -> None:
+        self.legs_pub.publish(JointState(name=["phi1", "phi2"], position=[float(v) for v in goal[3:5]]))
+        msg = PoseStamped()
+        msg.header.frame_id = "odom"
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.pose.position.x, msg.pose.position.y = float(goal[0]), float(goal[1])
+        msg.pose.orientation = quaternion_from_yaw(float(goal[2]))
+        self.goal_pub.publish(msg)
+        self._sent = goal.copy()
+
+    def _final_reached(self) -> bool:
+        """setpoint_node reports reached for the last set-point (its `goal` key says which)."""
+        if self.schedule.index != len(self.scenario.setpoints) - 1 or self.status.get("mode") != "reached":
+            return False
+        goal = np.array([float(v) for v in self.status.get("goal", "").split()])
+        return len(goal) == 5 and bool(np.allclose(goal, self._sent, atol=1e-3))
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        if self.start is None:
+            if not self.ready:
+                return
+            self.start = now
+            print(f"mirrax-demo: nodes up, {len(self.scenario.obstacles)} obstacles received; "
+                  f"sending set-point 1 of {len(self.scenario.setpoints)}", flush=True)
+        if self.reached_at is not None:
+            return
+        t, q = now - self.start, self.q.copy()
+        goal = self.schedule.goal(t, q)
+        if self._sent is None or not np.array_equal(goal, self._sent):
+            if self.schedule.index > 0:
+                print(f"mirrax-demo: t = {t:5.1f} s  sending set-point {self.schedule.index + 1}", flush=True)
+            self._send(goal)
+        values = measure(self.model, self.params, evaluate(self.model, q), self.scenario.obstacles)
+        legs = (np.zeros(2) if self.leg_cmd is None else (self.leg_cmd - q[3:5]) / self.params.dt)
+        self.samples.append((t, q, goal.copy(), self.schedule.index, values,
+                             np.concatenate([self.wheels, legs])))
+        if t >= self._next_print:
+            self._next_print += 1.0
+            print(progress_line(t, q, self.status.get("mode", "?"), values), flush=True)
+        if self._final_reached():
+            self.reached_at = t
+
+    def result(self) -> SimResult:
+        """The run in the simulator's form, for its summary and plot."""
+        t, q, goal, index, values, u = zip(*self.samples)
+        u_array = np.array(u[:-1]).reshape(-1, 6)
+        return SimResult(
+            scenario=self.scenario, params=self.params, t=np.array(t), q=np.array(q),
+            goal=np.array(goal), setpoint=np.array(index),
+            h_balance=np.array([v.h_balance for v in values]),
+            clearance=np.array([v.clearance for v in values]),
+            joint_excess=np.array([v.joint_excess for v in values]), u=u_array,
+            velocity_ratio=np.max(np.abs(u_array) / self.params.u_lim, axis=1, initial=0.0),
+            ok=np.ones(len(u_array), dtype=bool), between=None)
+
+
+def progress_line(t: float, q: np.ndarray, mode: str, values: Measures) -> str:
+    clearance = f"{values.clearance:.3f} m" if math.isfinite(values.clearance) else "n/a"
+    return (f"t = {t:5.1f} s  x = {q[0]:6.3f}  y = {q[1]:6.3f}  phi1 = {math.degrees(q[3]):7.1f}  "
+            f"phi2 = {math.degrees(q[4]):7.1f} deg  mode {mode:<15} h_b = {values.h_balance:8.4f} m  "
+            f"clearance {clearance}")
+
+
+def node_overrides(scenario: Scenario, params: ControllerParams) -> tuple[list[Parameter], list[Parameter]]:
+    """Parameters of setpoint_node and mock_driver_node for the scenario's robot and controller."""
+    robot = {k: v for k, v in cfg.read_parameters(scenario.robot).items() if k.startswith("robot.")} \
+        if scenario.robot is not None else {}
+    common = [Parameter(k, value=v) for k, v in robot.items()]
+    controller = [Parameter(k, value=v) for k, v in params.to_params().items()]
+    setpoint = common + controller + [Parameter("rate_hz", value=1.0 / params.dt)]
+    mock = common + [Parameter("initial_q", value=[float(v) for v in scenario.start])]
+    return setpoint, mock
+
+
+def run(scenario: Scenario, model: RobotModel, params: ControllerParams, domain_id: int,
+        timeout: float) -> Mission:
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    executor = SingleThreadedExecutor(context=context)
+    nodes: list[Node] = []
+    try:
+        setpoint_params, mock_params = node_overrides(scenario, params)
+        nodes.append(SetpointNode(context=context, parameter_overrides=setpoint_params))
+        nodes.append(MockDriverNode(context=context, parameter_overrides=mock_params))
+        mission = Mission(scenario, model, params, context)
+        nodes.append(mission)
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + timeout
+        while mission.reached_at is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        return mission
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        for node in reversed(nodes):
+            node.destroy_node()
+        context.try_shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = parser().parse_args(argv)
+    except SystemExit as exc:  # argparse has printed the message
+        return int(exc.code or 0)
+    try:
+        scenario = load_scenario(args.scenario or default_scenario())
+        model, params = load_setup(scenario)
+        if args.timeout <= 0.0:
+            raise ConfigError(f"--timeout: must be > 0, got {args.timeout}")
+    except ConfigError as exc:
+        print(f"mirrax-demo: error: {exc}", file=sys.stderr)
+        return 2
+    domain_id = args.domain_id if args.domain_id is not None else \
+        int(os.environ.get("ROS_DOMAIN_ID") or random.randint(100, 199))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    print(f"mirrax-demo: scenario {scenario.name}: {len(scenario.setpoints)} set-points, "
+          f"{len(scenario.obstacles)} obstacles; ROS_DOMAIN_ID={domain_id}, discovery "
+          f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} (watch: ROS_DOMAIN_ID={domain_id} rviz2, "
+          "Fixed Frame odom, MarkerArray /setpoint_node/markers)", flush=True)
+    try:
+        mission = run(scenario, model, params, domain_id, args.timeout)
+    except KeyboardInterrupt:
+        print("mirrax-demo: interrupted", file=sys.stderr)
+        return 130
+    if not mission.samples:
+        print(f"mirrax-demo: error: the nodes were not ready within {args.timeout:g} s "
+              f"(setpoint_node: {mission.message})", file=sys.stderr)
+        return 1
+    result = mission.result()
+    summary = summarize(result)
+    print(format_summary(summary, scenario.name))
+    plot_result(result, model, args.plot)
+    print(f"mirrax-demo: plot written to {args.plot}")
+    if mission.reached_at is None:
+        print(f"mirrax-demo: error: final set-point not reached within {args.timeout:g} s "
+              f"(setpoint_node: {mission.message})", file=sys.stderr)
+        return 1
+    clearance = summary["min_clearance"]
+    print(f"mirrax-demo: final set-point reached at t = {mission.reached_at:.1f} s; min clearance "
+          + ("n/a" if clearance is None else f"{clearance:.4f} m")
+          + f", max h_b = {summary['max_h_balance']:.4f} m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,91 @@
+"""Messages to numpy and back. Every reader raises InvalidField naming the first bad field."""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from geometry_msgs.msg import Pose, Quaternion
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import Marker
+
+
+class InvalidField(ValueError):
+    """A message field is non-finite or malformed; str() names the field."""
+
+
+class Throttle:
+    """Rate-limits reports of bad messages: one per key (topic and fault) every `period` s."""
+
+    def __init__(self, period: float = 2.0) -> None:
+        self.period = period
+        self._last: dict[str, float] = {}
+
+    def ready(self, key: str) -> bool:
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) < self.period:
+            return False
+        self._last[key] = now
+        return True
+
+
+def _finite(field: str, value: float) -> float:
+    if not math.isfinite(value):
+        raise InvalidField(f"{field} is {value}")
+    return float(value)
+
+
+def yaw_from_quaternion(q: Quaternion, field: str = "orientation") -> float:
+    """Rotation about z of a (not necessarily unit) quaternion, in (-pi, pi]."""
+    x, y, z, w = (_finite(f"{field}.{n}", getattr(q, n)) for n in "xyzw")
+    if x * x + y * y + z * z + w * w < 1e-12:
+        raise InvalidField(f"{field} is the zero quaternion")
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
+
+
+def quaternion_from_yaw(yaw: float) -> Quaternion:
+    return Quaternion(z=math.sin(yaw / 2.0), w=math.cos(yaw / 2.0))
+
+
+def pose2d(pose: Pose, field: str = "pose") -> np.ndarray:
+    """[x, y, yaw] of a geometry_msgs/Pose."""
+    x = _finite(f"{field}.position.x", pose.position.x)
+    y = _finite(f"{field}.position.y", pose.position.y)
+    return np.array([x, y, yaw_from_quaternion(pose.orientation, f"{field}.orientation")])
+
+
+def joint_positions(msg: JointState, names: Sequence[str]) -> tuple[np.ndarray, list[str]]:
+    """Positions of `names` (NaN where missing) and the missing names; other joints are ignored."""
+    index = {name: i for i, name in enumerate(msg.name)}
+    values = np.full(len(names), np.nan)
+    missing = []
+    for k, name in enumerate(names):
+        i = index.get(name)
+        if i is None or i >= len(msg.position):
+            missing.append(name)
+        else:
+            values[k] = _finite(f"position[{i}] ({name})", msg.position[i])
+    return values, missing
+
+
+def float_array(msg: Float64MultiArray, length: int) -> np.ndarray:
+    if len(msg.data) != length:
+        raise InvalidField(f"data has {len(msg.data)} values, expected {length}")
+    return np.array([_finite(f"data[{i}]", v) for i, v in enumerate(msg.data)])
+
+
+def float_array_msg(values: Sequence[float] | np.ndarray) -> Float64MultiArray:
+    return Float64MultiArray(data=[float(v) for v in values])
+
+
+def marker_circle(marker: Marker, field: str = "marker") -> tuple[float, float, float]:
+    """x, y and radius max(scale.x, scale.y) / 2 of a CYLINDER or SPHERE marker."""
+    x = _finite(f"{field}.pose.position.x", marker.pose.position.x)
+    y = _finite(f"{field}.pose.position.y", marker.pose.position.y)
+    sx = _finite(f"{field}.scale.x", marker.scale.x)
+    sy = _finite(f"{field}.scale.y", marker.scale.y)
+    if sx < 0.0 or sy < 0.0:
+        raise InvalidField(f"{field}.scale is negative ({sx}, {sy})")
+    return x, y, max(sx, sy) / 2.0

@@ -1,0 +1,96 @@
+"""The ROS-free mode logic of setpoint_node."""
+import math
+
+import numpy as np
+import pytest
+
+from mirrax_control.modes import (
+    RELEASE,
+    SAFE_MODES,
+    SEVERITY,
+    GoalError,
+    Mode,
+    ModeLogic,
+    Tolerances,
+    blocking_mode,
+    is_fresh,
+)
+
+GOAL = np.array([1.0, 0.0, 0.0, 0.5, -0.5])
+MOVING = np.array([0.05, 0.0, 0.0, 0.0, 0.0])
+STILL = np.zeros(5)
+
+
+def error(dx: float = 0.0, dtheta: float = 0.0, dleg: float = 0.0) -> GoalError:
+    return GoalError.of(GOAL + [dx, 0.0, dtheta, dleg, 0.0], GOAL)
+
+
+def test_goal_error_wraps_theta_and_takes_the_larger_leg():
+    e = GoalError.of(np.array([0.0, 0.0, math.pi - 0.01, 0.1, -0.3]),
+                     np.array([0.3, 0.4, -math.pi + 0.01, 0.0, 0.0]))
+    assert e.xy == pytest.approx(0.5)
+    assert e.theta == pytest.approx(0.02)
+    assert e.legs == pytest.approx(0.3)
+    assert e.normalised(Tolerances(0.5, 0.02, 0.3)) == pytest.approx(math.sqrt(3.0))
+
+
+def test_fresh_and_blocking():
+    assert not is_fresh(1.0, None, 0.25)
+    assert is_fresh(1.0, 0.8, 0.25)
+    assert not is_fresh(1.0, 0.7, 0.25)
+    assert blocking_mode(False, True) is Mode.STALE_INPUT
+    assert blocking_mode(False, False) is Mode.STALE_INPUT
+    assert blocking_mode(True, False) is Mode.WAITING
+    assert blocking_mode(True, True) is None
+    assert SAFE_MODES == {Mode.WAITING, Mode.REACHED, Mode.STALE_INPUT, Mode.SOLVER_FAILURE}
+    assert set(SEVERITY) == set(Mode)
+
+
+@pytest.mark.parametrize("kwargs, reached", [
+    ({"dx": 0.049}, True), ({"dx": 0.051}, False), ({"dtheta": 0.051}, False),
+    ({"dleg": -0.051}, False), ({"dx": 0.04, "dtheta": 0.04, "dleg": 0.04}, True)])
+def test_reached_within_every_tolerance(kwargs, reached):
+    logic = ModeLogic(Tolerances(), stall_time=5.0, still_speed=0.005)
+    assert (logic.update(0.0, error(**kwargs), True, MOVING, False) is Mode.REACHED) == reached
+
+
+def test_reached_has_hysteresis_and_resets_on_a_new_goal():
+    logic = ModeLogic(Tolerances(), stall_time=5.0, still_speed=0.005)
+    assert logic.update(0.0, error(dx=0.04), True, STILL, False) is Mode.REACHED
+    assert logic.update(0.1, error(dx=0.09), True, STILL, False) is Mode.REACHED
+    assert logic.update(0.2, error(dx=0.05 * RELEASE + 0.01), True, STILL, False) is Mode.TRACKING
+    logic.update(0.3, error(dx=0.04), True, STILL, False)
+    logic.reset()
+    assert logic.update(0.4, error(dx=0.09), True, STILL, False) is Mode.TRACKING
+
+
+def test_solver_failure():
+    logic = ModeLogic(Tolerances(), stall_time=5.0, still_speed=0.005)
+    assert logic.update(0.0, error(dx=0.0), False, STILL, False) is Mode.SOLVER_FAILURE
+
+
+def test_balance_limited_needs_an_active_balance_row_and_no_motion():
+    logic = ModeLogic(Tolerances(), stall_time=5.0, still_speed=0.005)
+    assert logic.update(0.0, error(dleg=0.3), True, STILL, True) is Mode.BALANCE_LIMITED
+    assert logic.update(0.1, error(dleg=0.3), True, MOVING, True) is Mode.TRACKING
+    assert logic.update(0.2, error(dleg=0.3), True, STILL, False) is Mode.TRACKING
+
+
+def test_stalled_after_stall_time_without_progress():
+    logic = ModeLogic(Tolerances(), stall_time=2.0, still_speed=0.005)
+    assert logic.update(0.0, error(dx=0.5), True, MOVING, False) is Mode.TRACKING
+    assert logic.update(1.9, error(dx=0.499), True, MOVING, False) is Mode.TRACKING
+    assert logic.update(2.0, error(dx=0.499), True, MOVING, False) is Mode.STALLED
+    # progress (0.1 normalised = 5 mm at 0.05 m tolerance) restarts the clock
+    assert logic.update(2.1, error(dx=0.49), True, MOVING, False) is Mode.TRACKING
+    assert logic.update(4.0, error(dx=0.49), True, MOVING, False) is Mode.TRACKING
+    assert logic.update(4.2, error(dx=0.49), True, MOVING, False) is Mode.STALLED
+    logic.reset()
+    assert logic.update(4.3, error(dx=0.49), True, MOVING, False) is Mode.TRACKING
+
+
+def test_leaving_reached_does_not_count_as_stalled():
+    logic = ModeLogic(Tolerances(), stall_time=2.0, still_speed=0.005)
+    logic.update(0.0, error(dx=0.5), True, MOVING, False)
+    logic.update(1.0, error(dx=0.01), True, STILL, False)
+    assert logic.update(10.0, error(dx=0.2), True, MOVING, False) is Mode.TRACKING

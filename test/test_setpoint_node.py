@@ -1,0 +1,314 @@
+"""setpoint_node over real DDS, with a test node publishing odom and joint_states (no mock robot).
+Domain ids 10-22."""
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    DurabilityPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from ros_helpers import pub_examples, ros
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
+
+from mirrax_control.config import read_parameters
+from mirrax_control.modes import Mode
+from mirrax_control.nodes import mock_driver_node, ros_params, setpoint_node
+from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC, SetpointNode
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "config" / "mirrax.yaml"
+LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+Q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.3])
+
+
+class FakeRobot:
+    """Publishes a fixed odom (or pose) and joint_states at 50 Hz from the probe node."""
+
+    def __init__(self, node, q=Q0, names=("wheel1", "phi1", "phi2"), pose_topic="odom"):
+        self.q = np.array(q, dtype=float)
+        self.names = list(names)
+        self.send_pose = self.send_joints = True
+        self.nan_x = False
+        self.last_pose = None
+        kind = Odometry if pose_topic == "odom" else PoseStamped
+        self.pose_pub = node.create_publisher(kind, pose_topic, qos_profile_sensor_data)
+        self.joint_pub = node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
+        node.create_timer(0.02, self._tick)
+
+    def _tick(self):
+        if self.send_pose:
+            msg = Odometry() if isinstance(self.pose_pub.msg_type(), Odometry) else PoseStamped()
+            msg.header.frame_id = "odom"
+            pose = msg.pose.pose if isinstance(msg, Odometry) else msg.pose
+            pose.position.x = math.nan if self.nan_x else self.q[0]
+            pose.position.y = self.q[1]
+            pose.orientation.z, pose.orientation.w = math.sin(self.q[2] / 2), math.cos(self.q[2] / 2)
+            self.pose_pub.publish(msg)
+            self.last_pose = time.monotonic()
+        if self.send_joints:
+            legs = {"phi1": self.q[3], "phi2": self.q[4], "wheel1": math.nan}  # others ignored
+            self.joint_pub.publish(JointState(name=self.names, position=[legs[n] for n in self.names]))
+
+
+def make_node(r, *args, **params):
+    overrides = [Parameter(k, value=v) for k, v in {"diagnostics_period": 0.0, **params}.items()]
+    return r.add(SetpointNode(context=r.context, parameter_overrides=overrides, cli_args=list(args)))
+
+
+def goal(r, x=0.3, y=0.0, yaw=0.0, frame="odom"):
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y = x, y
+    msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    r.probe.create_publisher(PoseStamped, "goal_pose", 10).publish(msg)
+
+
+def moving(cmd):
+    return cmd is not None and np.max(np.abs(cmd.data)) > 1e-3
+
+
+def test_waits_for_input_then_for_a_goal():
+    with ros(10) as r:
+        node = make_node(r)
+        wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
+        legs = r.listen(Float64MultiArray, LEG_TOPIC)
+        diags = r.listen(DiagnosticArray, "/diagnostics")
+        assert r.spin_until(lambda: len(wheels.messages) >= 3 and diags.last is not None, 5.0)
+        assert node.mode is Mode.STALE_INPUT
+        assert not legs.messages  # never measured: no leg command
+        assert all(np.all(np.array(m.data) == 0.0) for m in wheels.messages)
+        status = diags.last.status[0]
+        assert status.level == b"\x02" and "no valid /odom yet" in status.message
+        FakeRobot(r.probe)
+        assert r.spin_until(lambda: node.mode is Mode.WAITING and legs.last is not None, 5.0)
+        np.testing.assert_allclose(legs.last.data, Q0[3:5])  # held where measured
+        assert np.all(np.array(wheels.last.data) == 0.0)
+        goal(r)
+        assert r.spin_until(lambda: node.mode is Mode.TRACKING and moving(wheels.last), 5.0)
+
+
+def test_stale_pose_stops_the_wheels_within_two_periods_and_tracking_resumes():
+    with ros(11) as r:
+        node = make_node(r)
+        robot = FakeRobot(r.probe)
+        wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
+        diags = r.listen(DiagnosticArray, "/diagnostics")
+        goal(r)
+        assert r.spin_until(lambda: moving(wheels.last), 5.0)
+        robot.send_pose = False
+        stopped = robot.last_pose
+        assert r.spin_until(lambda: not moving(wheels.last), 2.0)
+        first_zero = wheels.times[-1]
+        period, timeout = 1.0 / 20.0, 0.25
+        assert first_zero - stopped <= timeout + 2 * period
+        assert first_zero - stopped >= timeout - period  # not stopped early for no reason
+        r.spin_for(0.3)
+        assert not any(moving(m) for m in wheels.since(first_zero))
+        assert node.mode is Mode.STALE_INPUT
+        assert "/odom" in diags.last.status[0].message and "s old" in diags.last.status[0].message
+        robot.send_pose = True
+        assert r.spin_until(lambda: moving(wheels.last) and node.mode is Mode.TRACKING, 2.0)
+
+
+def test_nan_pose_dropped_and_commands_finite_within_rate_limits():
+    with ros(12) as r:
+        node = make_node(r)
+        robot = FakeRobot(r.probe)
+        reports = []
+        report = node._report
+        node._report = lambda key, message, level="error": (reports.append(message),
+                                                            report(key, message, level))
+        wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
+        legs = r.listen(Float64MultiArray, LEG_TOPIC)
+        goal(r, x=0.5, y=0.3, yaw=0.5)
+        legs_goal = JointState(name=["phi2", "phi1"], position=[-1.0, 1.2])
+        r.probe.create_publisher(JointState, "goal_legs", 10).publish(legs_goal)
+        assert r.spin_until(lambda: moving(wheels.last), 5.0)
+        robot.nan_x = True  # every pose from now on is NaN: dropped, so the input goes stale
+        assert r.spin_until(lambda: node.mode is Mode.STALE_INPUT, 2.0)
+        assert any("/odom" in m and "pose.pose.position.x is nan" in m for m in reports)
+        robot.nan_x = False
+        assert r.spin_until(lambda: node.mode is Mode.TRACKING, 2.0)
+        r.spin_for(0.5)
+        u_lim, dt = node.params.u_lim, node.params.dt
+        w = np.array([m.data for m in wheels.messages])
+        p = np.array([m.data for m in legs.messages])
+        assert np.all(np.isfinite(w)) and np.all(np.isfinite(p))
+        assert np.all(np.abs(w) <= u_lim[:4] + 1e-9)
+        assert np.all(np.abs(p - Q0[3:5]) <= dt * u_lim[4:] + 1e-9)
+        assert np.any(np.abs(p - Q0[3:5]) > 1e-3)  # the legs were moving toward goal_legs
+
+
+def test_joint_states_without_the_leg_names_is_reported():
+    with ros(13) as r:
+        node = make_node(r)
+        FakeRobot(r.probe, names=("wheel1", "phi1"))
+        diags = r.listen(DiagnosticArray, "/diagnostics")
+        assert r.spin_until(lambda: diags.last is not None
+                            and "lacks joints phi2" in diags.last.status[0].message, 5.0)
+        assert node.mode is Mode.STALE_INPUT
+        assert "has wheel1, phi1" in diags.last.status[0].message
+
+
+def test_pose_source_pose():
+    with ros(14) as r:
+        node = make_node(r, pose_source="pose")
+        FakeRobot(r.probe, pose_topic="pose")
+        assert r.spin_until(lambda: node.mode is Mode.WAITING, 5.0)
+
+
+def test_goals_and_markers_in_another_frame_or_outside_the_limits_are_rejected():
+    with ros(15) as r:
+        node = make_node(r)
+        FakeRobot(r.probe)
+        goal(r, frame="map")
+        bad_legs = JointState(name=["phi1", "phi2"], position=[0.3, 0.5])  # phi2 > 0
+        r.probe.create_publisher(JointState, "goal_legs", 10).publish(bad_legs)
+        assert r.spin_until(lambda: node.mode is Mode.WAITING, 5.0)
+        r.spin_for(0.3)
+        assert node.mode is Mode.WAITING
+        np.testing.assert_allclose(node._goal_legs, [0.0, 0.0])
+
+
+def test_obstacle_markers_as_rviz_treats_them():
+    with ros(16) as r:
+        node = make_node(r)
+        pub = r.probe.create_publisher(MarkerArray, "obstacles", LATCHED)
+
+        def marker(ns, mid, x, kind=Marker.CYLINDER, frame="odom", action=Marker.ADD, sx=0.2, sy=0.2):
+            m = Marker(ns=ns, id=mid, type=kind, action=action)
+            m.header.frame_id = frame
+            m.pose.position.x = x
+            m.scale.x, m.scale.y, m.scale.z = sx, sy, 0.5
+            return m
+
+        def obstacles():
+            return node.obstacles.array().tolist()
+
+        pub.publish(MarkerArray(markers=[
+            marker("a", 0, 1.0, sx=0.2, sy=0.4), marker("a", 1, 2.0, kind=Marker.SPHERE),
+            marker("b", 0, 3.0, kind=Marker.CUBE), marker("c", 0, 4.0, frame="map"),
+            marker("d", 0, math.nan)]))
+        assert r.spin_until(lambda: len(node.obstacles) == 2, 5.0)
+        assert obstacles() == [[1.0, 0.0, 0.2], [2.0, 0.0, 0.1]]
+        pub.publish(MarkerArray(markers=[marker("a", 0, 1.5), marker("a", 1, 0.0, action=Marker.DELETE),
+                                         marker("b", 7, 5.0)]))
+        assert r.spin_until(lambda: obstacles() == [[1.5, 0.0, 0.1], [5.0, 0.0, 0.1]], 5.0)
+        pub.publish(MarkerArray(markers=[Marker(action=Marker.DELETEALL), marker("e", 0, 6.0)]))
+        assert r.spin_until(lambda: obstacles() == [[6.0, 0.0, 0.1]], 5.0)
+
+
+def test_static_obstacles_file_and_markers_topic(tmp_path):
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text("obstacles: [{x: 0.0, y: -0.6, r: 0.2}]\n")
+    with ros(17) as r:
+        node = make_node(r, obstacles_file=str(scenario))
+        FakeRobot(r.probe)
+        shown = r.listen(MarkerArray, "/setpoint_node/markers")
+        diags = r.listen(DiagnosticArray, "/diagnostics")
+        goal(r)
+        assert r.spin_until(lambda: shown.last is not None and node.mode is Mode.TRACKING, 5.0)
+        r.spin_until(lambda: False, 0.3)
+        namespaces = {m.ns for m in shown.last.markers}
+        assert {"circles", "com", "support", "obstacles", "goal"} <= namespaces
+        assert shown.last.markers[0].action == Marker.DELETEALL
+        values = {kv.key: kv.value for kv in diags.last.status[0].values}
+        assert values["obstacles"] == "1"
+        assert float(values["min_clearance"]) == pytest.approx(0.6 - 0.07 - 0.2, abs=1e-3)
+        for key in ("h_balance", "solve_time_ms", "active", "latency_p50_ms", "latency_p99_ms",
+                    "lateness_p50_ms", "lateness_p99_ms"):
+            assert key in values
+
+
+@pytest.mark.parametrize("args, name", [
+    (["-p", "controller.eta:=-1.0"], "controller.eta"),
+    (["-p", "controller.balance_model:=tipping"], "controller.balance_model"),
+    (["-p", "rate_hz:=10.0"], "controller.dt"),
+    (["-p", "controller.u_lim:=[2.0, 1.5, 1.5, 1.5, 0.8, 0.8]"], "controller.u_lim"),
+    (["-p", "controller.eta:=10"], "controller.eta"),
+])
+def test_bad_parameter_at_start_exits_naming_it(args, name):
+    env = {**os.environ, "ROS_DOMAIN_ID": "18", "PYTHONPATH": f"{ROOT}{os.pathsep}"
+           f"{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run([sys.executable, "-m", "mirrax_control.nodes.setpoint_node", "--ros-args",
+                           *args], check=False, capture_output=True, text=True, timeout=30, env=env)
+    assert proc.returncode != 0
+    assert name in proc.stderr, proc.stderr
+
+
+def test_runtime_parameter_changes_validated():
+    with ros(19) as r:
+        node = make_node(r)
+        assert node.set_parameters([Parameter("controller.eta", value=-1.0)])[0].successful is False
+        result = node.set_parameters([Parameter("controller.u_lim", value=[2.0, 1.5, 1.5, 1.5, 0.8, 0.8])])[0]
+        assert not result.successful and "u_lim_max" in result.reason
+        result = node.set_parameters([Parameter("controller.balance_model", value="tipping")])[0]
+        assert not result.successful and "controller.balance_model" in result.reason
+        assert not node.set_parameters([Parameter("robot.wheel_radius", value=0.1)])[0].successful
+        assert node.params.eta == 10.0 and node.get_parameter("controller.eta").value == 10.0
+        assert node.params.balance_model == "support_line"
+
+        client = r.probe.create_client(SetParameters, "/setpoint_node/set_parameters")
+        assert r.spin_until(client.service_is_ready, 5.0)
+
+        def call(*params):
+            future = client.call_async(SetParameters.Request(
+                parameters=[p.to_parameter_msg() for p in params]))
+            assert r.spin_until(future.done, 5.0)
+            return future.result().results[0]
+
+        result = call(Parameter("controller.balance_margin", value=-0.1))
+        assert not result.successful and node.params.balance_margin == 0.035
+        old = node.controller
+        assert call(Parameter("controller.eta", value=5.0)).successful
+        assert node.params.eta == 5.0 and node.controller is not old and node.controller.params.eta == 5.0
+        assert call(Parameter("controller.enable_balance", value=False)).successful
+        assert not node.params.enable_balance
+        assert call(Parameter("goal_tolerance_xy", value=0.1)).successful
+        assert node.logic.tolerances.xy == 0.1
+
+
+def test_packaged_parameter_file_loads_and_matches_the_declared_defaults():
+    doc = yaml.safe_load(CONFIG.read_text())
+    for key, module in (("/**/setpoint_node", setpoint_node), ("/**/mock_driver_node", mock_driver_node)):
+        section = doc[key]["ros__parameters"]
+        assert section == {name: default for name, (default, _) in module.NODE_PARAMETERS.items()}
+    for key in read_parameters():  # every config key has its own description
+        assert key in ros_params.ROBOT_SPECS or key in ros_params.CONTROLLER_SPECS, key
+    with ros(20) as r:
+        node = make_node(r, "--ros-args", "--params-file", str(CONFIG))
+        assert node.get_parameter("rate_hz").value == 20.0
+        assert node.get_parameter("controller.eta").value == 10.0
+        assert node.get_parameter("robot.wheel_leg").value == [1, 1, 2, 2]
+        descriptor = node.describe_parameter("controller.eta")
+        assert descriptor.floating_point_range[0].to_value == 100.0
+        assert node.describe_parameter("robot.wheel_radius").read_only
+
+
+def test_msg_docs_examples_drive_the_node():
+    examples = pub_examples((ROOT / "msg_docs" / "setpoint_node.md").read_text())
+    assert {topic for topic, _ in examples} >= {"/goal_pose", "/goal_legs", "/obstacles"}
+    with ros(21) as r:
+        node = make_node(r)
+        for topic, msg in examples:
+            qos = LATCHED if topic == "/obstacles" else 10
+            r.probe.create_publisher(type(msg), topic, qos).publish(msg)
+        assert r.spin_until(lambda: node._goal_pose is not None and len(node.obstacles) > 0
+                            and not np.allclose(node._goal_legs, 0.0), 5.0)
