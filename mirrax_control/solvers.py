@@ -24,6 +24,15 @@ RETRY_SETTINGS = {**SETTINGS, "adaptive_rho": False, "max_iter": 20000, "warm_st
 BACKENDS = ("osqp", "daqp")
 _N = 5
 
+def _csc_upper_index(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(row, col) of an n x n upper triangle in CSC order: by column, then row."""
+    rows, cols = np.triu_indices(n)
+    order = np.lexsort((rows, cols))
+    return rows[order], cols[order]
+
+
+_P_INDEX = _csc_upper_index(_N)
+
 
 @dataclass(frozen=True)
 class Solution:
@@ -34,64 +43,78 @@ class Solution:
     solve_time: float   # the backend's own solve time (s)
 
 
+class _FixedOsqp:
+    """One OSQP object with `capacity` dense rows, its update buffers and its warm start."""
+
+    def __init__(self, capacity: int, p: np.ndarray, settings: dict[str, Any]) -> None:
+        self.capacity = capacity
+        self.solver = osqp.OSQP()
+        # Dense patterns (an entry of P or A that is 0 now may not be later), values by update.
+        self.solver.setup(sp.triu(sp.csc_matrix(np.ones((_N, _N))), format="csc"), np.zeros(_N),
+                          sp.csc_matrix(np.ones((capacity, _N))), np.full(capacity, -INF),
+                          np.full(capacity, INF), **settings)
+        self.solver.update(Px=p[_P_INDEX])
+        self.a = np.zeros((_N, capacity))  # A^T, so that ravel() is A in column-major order
+        self.lower = np.full(capacity, -INF)
+        self.upper = np.full(capacity, INF)
+        self.p = p.copy()
+
+
 class OsqpBackend:
-    def __init__(self, capacity: int = 48) -> None:
-        self._capacity = 0
-        self._reserve(capacity)
+    """OSQP objects by capacity (powers of two from MIN_CAPACITY rows): a problem goes to the
+    smallest that holds it, since an OSQP iteration costs in proportion to the padded rows."""
 
-    @property
-    def capacity(self) -> int:
-        return self._capacity
+    MIN_CAPACITY = 16
 
-    def _reserve(self, rows: int) -> None:
-        capacity = max(rows, 2 * self._capacity)
-        p_pattern = sp.triu(sp.csc_matrix(np.ones((_N, _N))), format="csc")
-        self._p_index = p_pattern.nonzero()  # (rows, cols) of P's nonzeros in CSC order
-        order = np.lexsort(self._p_index)  # by column, then row
-        self._p_index = (self._p_index[0][order], self._p_index[1][order])
-        self._solver = osqp.OSQP()
-        self._solver.setup(p_pattern, np.zeros(_N), sp.csc_matrix(np.ones((capacity, _N))),
-                           np.full(capacity, -INF), np.full(capacity, INF), **SETTINGS)
-        self._capacity = capacity
-        self._a = np.zeros((_N, capacity))  # A^T, so that ravel() is A in column-major order
-        self._l = np.full(capacity, -INF)
-        self._u = np.full(capacity, INF)
-        self._p: np.ndarray | None = None
+    def __init__(self) -> None:
+        self._fixed: dict[int, _FixedOsqp] = {}
+        self.capacity = 0  # of the last solve
+
+    @classmethod
+    def capacity_for(cls, rows: int) -> int:
+        return max(cls.MIN_CAPACITY, 1 << max(rows - 1, 0).bit_length())
+
+    def _for_rows(self, m: int, p: np.ndarray) -> _FixedOsqp:
+        capacity = self.capacity_for(m)
+        fixed = self._fixed.get(capacity)
+        if fixed is None:
+            fixed = self._fixed[capacity] = _FixedOsqp(capacity, p, SETTINGS)
+        return fixed
 
     def solve(self, p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray,
               upper: np.ndarray) -> Solution:
         m = len(lower)
-        if m > self._capacity:
-            self._reserve(m)
-        self._a[:, :m] = g.T
-        self._a[:, m:] = 0.0
-        np.clip(lower, -INF, INF, out=self._l[:m])
-        np.clip(upper, -INF, INF, out=self._u[:m])
-        self._l[m:], self._u[m:] = -INF, INF
-        if self._p is None or not np.array_equal(p, self._p):
-            self._solver.update(Px=p[self._p_index])
-            self._p = p.copy()
-        self._solver.update(q=q, Ax=self._a.ravel(), l=self._l, u=self._u)
-        result = self._solver.solve(raise_error=False)
+        fixed = self._for_rows(m, p)
+        self.capacity = fixed.capacity
+        fixed.a[:, :m] = g.T
+        fixed.a[:, m:] = 0.0
+        np.clip(lower, -INF, INF, out=fixed.lower[:m])
+        np.clip(upper, -INF, INF, out=fixed.upper[:m])
+        fixed.lower[m:], fixed.upper[m:] = -INF, INF
+        if not np.array_equal(p, fixed.p):
+            fixed.solver.update(Px=p[_P_INDEX])
+            fixed.p = p.copy()
+        fixed.solver.update(q=q, Ax=fixed.a.ravel(), l=fixed.lower, u=fixed.upper)
+        result = fixed.solver.solve(raise_error=False)
         iterations, solve_time = int(result.info.iter), float(result.info.solve_time)
         if not _solved(result):
-            result = self._retry(p, q, g, lower, upper)
+            result = self._retry(fixed, p, q, g)
             iterations += int(result.info.iter)
             solve_time += float(result.info.solve_time)
         return Solution(result.x, _solved(result), result.info.status, iterations, solve_time)
 
-    def _retry(self, p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray,
-               upper: np.ndarray) -> Any:
-        """Solve again with RETRY_SETTINGS; warm-start the main solver from a solution."""
-        m = len(lower)
+    @staticmethod
+    def _retry(fixed: _FixedOsqp, p: np.ndarray, q: np.ndarray, g: np.ndarray) -> Any:
+        """Solve again cold with RETRY_SETTINGS; warm-start `fixed` from a solution."""
+        m = len(g)
         solver = osqp.OSQP()
-        solver.setup(sp.triu(sp.csc_matrix(p), format="csc"), q, sp.csc_matrix(g), self._l[:m],
-                     self._u[:m], **RETRY_SETTINGS)
+        solver.setup(sp.triu(sp.csc_matrix(p), format="csc"), q, sp.csc_matrix(g),
+                     fixed.lower[:m], fixed.upper[:m], **RETRY_SETTINGS)
         result = solver.solve(raise_error=False)
         if _solved(result):
-            y = np.zeros(self._capacity)
+            y = np.zeros(fixed.capacity)
             y[:m] = result.y
-            self._solver.warm_start(x=result.x, y=y)
+            fixed.solver.warm_start(x=result.x, y=y)
         return result
 
 

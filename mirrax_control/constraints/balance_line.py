@@ -34,22 +34,23 @@ def support_line(state: KinematicState, margin: float,
     take over within one control step: their rows are kept too, so that the switch of the
     support wheel between two samples cannot cross the constraint.
     """
-    y = state.wheels[:, 1]
-    sigma = 1.0 if state.com[1] >= 0.0 else -1.0
-    h = margin - sigma * (state.com[1] - y)  # one value per wheel
-    gap = np.abs(y) - np.abs(y).min()
-    tied = np.flatnonzero(gap <= 1e-9)
-    w = int(tied[np.argmin(h[tied])])
-    others = np.flatnonzero((gap <= (band if band is not None else 0.0)) & (np.arange(4) != w))
-    wheels = np.concatenate([[w], others])
+    y = state.wheels[:, 1].tolist()  # four wheels: plain floats are faster than numpy here
+    com_y = float(state.com[1])
+    sigma = 1.0 if com_y >= 0.0 else -1.0
+    h = [margin - sigma * (com_y - yi) for yi in y]
+    near = [abs(yi) for yi in y]
+    nearest = min(near)
+    w = min((i for i in range(4) if near[i] - nearest <= 1e-9), key=h.__getitem__)
+    reach = [0.0] * 4 if band is None else band.tolist()
+    wheels = [w, *(i for i in range(4) if i != w and near[i] - nearest <= reach[i])]
     # A candidate across x_b from the support wheel takes over only as the CoM crosses x_b too
     # (one leg each way: the nearest wheel is on the side opposite the CoM), so its row is h_b
     # with the side flipped; with sigma's, its h would be > 0 and the QP infeasible.
-    side = np.where(y[wheels] >= 0.0, 1.0, -1.0)
-    sigmas = sigma * side * side[0]
-    h_rows = margin - sigmas * (state.com[1] - y[wheels])
-    grad = -sigmas[:, None] * (state.com_jac[1][None, :] - state.wheels_jac[wheels, 1])
-    return h_rows, grad, wheels
+    sigmas = np.array([sigma if (y[i] >= 0.0) == (y[w] >= 0.0) else -sigma for i in wheels])
+    index = np.array(wheels)
+    h_rows = margin - sigmas * (com_y - state.wheels[index, 1])
+    grad = -sigmas[:, None] * (state.com_jac[1][None, :] - state.wheels_jac[index, 1])
+    return h_rows, grad, index
 
 
 class SupportLine:

@@ -31,8 +31,9 @@ class CircleCollision:
 
     def circle_speed_bound(self, state: KinematicState) -> np.ndarray:
         """s_i: the fastest circle i can move within the rate limits, (n_c,)."""
-        m = state.circles_jac @ state.a_pinv  # (n_c, 2, 6): circle velocity per unit u_k
-        return np.linalg.norm(m, axis=1) @ self._u_lim
+        n_c = len(state.circles)
+        m = (state.circles_jac.reshape(2 * n_c, 5) @ state.a_pinv).reshape(n_c, 2, 6)
+        return np.sqrt(m[:, 0] ** 2 + m[:, 1] ** 2) @ self._u_lim  # per unit u_k, times u_lim
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         if len(obstacles) == 0:

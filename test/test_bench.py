@@ -1,0 +1,74 @@
+"""mirrax-bench on tiny sizes: the JSON it writes, daqp against OSQP, the fields it times and the
+ROS loop's statistics. No timing assertions."""
+import json
+from types import SimpleNamespace
+
+import numpy as np
+
+from mirrax_control.bench import cli, fields, ros_loop, timing
+from mirrax_control.constraints import balance_value
+from mirrax_control.kinematics import evaluate
+from mirrax_control.model import load_model
+from mirrax_control.params import load_params
+
+TIMINGS = ("step_osqp", "raw_osqp_solve", "raw_osqp_solve_only", "naive", "step_daqp")
+STATS = {"median_ms", "p99_ms", "max_ms"}
+
+
+def test_bench_json(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(cli, "COUNTS", (0, 10, 50, 1000))
+    monkeypatch.setattr(cli, "QUICK", {"samples": 4, "memory_steps": 30, "duration": 1.0})
+    out = tmp_path / "b.json"
+    assert cli.main(["--quick", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    for name in TIMINGS:
+        assert set(report["results"][name]) == {"0", "10", "50", "1000"}
+        for stats in report["results"][name].values():
+            assert STATS <= set(stats) and stats["n"] == 4
+    assert STATS <= set(report["results"]["step_osqp_closed_loop"]["50"])
+    assert {"naive_over_step_50", "step_over_solve_50", "step_1000_over_step_10"} <= set(report["ratios"])
+    assert {"nproc", "cpu", "python"} <= set(report["machine"])
+    assert {"rss_before_kib", "rss_after_kib", "maxrss_before_kib", "maxrss_after_kib",
+            "traced_growth_kib"} <= set(report["memory"])
+    assert report["memory"]["steps"] == 30
+    for n, diff in report["daqp_max_abs_diff"].items():
+        assert diff <= 1e-5, n
+        assert report["fields"][n]["ok_mismatch"] == 0
+    assert "step_osqp" in capsys.readouterr().out
+
+
+def test_fields_are_balanced_collision_free_and_seeded():
+    model, params = load_model(), load_params()
+    a = fields.problems(model, params, (0, 50), 5, seed=3)
+    b = fields.problems(model, params, (0, 50), 5, seed=3)
+    for p, q in zip(a[50], b[50]):
+        np.testing.assert_array_equal(p.obstacles, q.obstacles)
+    for p, q in zip(a[0], a[50]):  # the same states for every obstacle count
+        np.testing.assert_array_equal(p.q, q.q)
+        state = evaluate(model, p.q)
+        assert balance_value(model, params, state) <= 0.0
+        assert np.all(p.q[3:5] >= model.joint_lower) and np.all(p.q[3:5] <= model.joint_upper)
+        gaps = fields.clearance(model, params, state, q.obstacles)
+        assert len(q.obstacles) == 50 and gaps.min() >= fields.CLEARANCE
+        assert np.sum(gaps < fields.NEAR_RANGE) == fields.NEAR  # a few near, the rest far
+
+
+def test_summary_statistics():
+    stats = timing.summary([0.001] * 99 + [0.002])
+    assert stats["median_ms"] == 1.0 and stats["max_ms"] == 2.0 and stats["n"] == 100
+
+
+def test_ros_loop_statistics():
+    """Commands every 50 ms with one missing, odom every 20 ms, two diagnostics 1 s apart."""
+    commands = [0.05 * k for k in range(40) if k != 10]
+    diagnostics = [(0.0, {"cycles": "0", "latency_p50_ms": "3", "latency_p99_ms": "9", "mode": "tracking"}),
+                   (1.0, {"cycles": "19", "latency_p50_ms": "5", "latency_p99_ms": "7", "mode": "tracking"})]
+    probe = SimpleNamespace(commands=commands, odom=[0.02 * k - 0.001 for k in range(100)],
+                            diagnostics=diagnostics)
+    report = ros_loop.summarize(probe, 20.0, 2.0)
+    assert report["outside"]["missed_periods"] == 1
+    assert report["outside"]["gaps_over_1.5_periods"] == 1
+    assert report["inside"]["missed_periods"] == 1
+    assert report["inside"]["latency_p50_ms"] == 4.0 and report["inside"]["latency_p99_ms"] == 9.0
+    assert report["outside"]["latency"]["max_ms"] < 20.0
+    assert report["inside"]["modes"] == {"tracking": 2}
