@@ -22,7 +22,9 @@ def test_bench_json(tmp_path, monkeypatch, capsys):
     assert cli.main(["--quick", "--json", str(out)]) == 0
     report = json.loads(out.read_text())
     for name in TIMINGS:
-        assert set(report["results"][name]) == {"0", "10", "50", "1000"}
+        # the naive reference stops at cli.NAIVE_MAX_OBSTACLES, on its first problems only
+        counts = {"0", "10", "50"} if name == "naive" else {"0", "10", "50", "1000"}
+        assert set(report["results"][name]) == counts
         for stats in report["results"][name].values():
             assert STATS <= set(stats) and stats["n"] == 4
     assert STATS <= set(report["results"]["step_osqp_closed_loop"]["50"])

@@ -78,7 +78,7 @@ def benchmark(model: RobotModel, params: ControllerParams, counts: Sequence[int]
                     steps.RawOsqp(osqp_controller),
                     steps.ControllerStep("step_daqp", Controller(model, params.replace(backend="daqp")))]
         if n <= NAIVE_MAX_OBSTACLES:
-            variants.append(steps.Naive(osqp_controller))
+            variants.append(steps.Naive(osqp_controller, max(samples // 5, 20)))
         seconds, by_variant = steps.run_interleaved(variants, problems[n])
         for name, values in seconds.items():
             results.setdefault(name, {})[str(n)] = timing.summary(values)

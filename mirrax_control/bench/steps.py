@@ -107,11 +107,13 @@ class RawOsqp:
 
 
 class Naive:
-    """Assemble, then a fresh OSQP object from csc_matrix of the dense matrices every step."""
+    """Assemble, then a fresh OSQP object from csc_matrix of the dense matrices every step; on the
+    first `limit` problems only (a reference, tens of ms a step)."""
 
     name = "naive"
 
-    def __init__(self, controller: Controller) -> None:
+    def __init__(self, controller: Controller, limit: int) -> None:
+        self.limit = limit
         self.controller = Controller(controller.model, controller.params.replace(cull_obstacles=False))
         self._settings = {**SETTINGS, "warm_starting": False}
 
@@ -145,6 +147,8 @@ def run_interleaved(variants: Sequence[Variant], problems: Sequence[Problem]
     k = len(variants)
     for i in range(len(problems)):
         for variant in [*variants[i % k:], *variants[:i % k]]:
+            if i >= getattr(variant, "limit", len(problems)):
+                continue
             sample = variant.run(i)
             samples[variant.name].append(sample)
             for name, value in sample.seconds.items():

@@ -1,0 +1,81 @@
+"""The run summary (the --json keys) and its console form."""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mirrax_control.controller import configuration_error
+from mirrax_control.sim.simulator import SimResult
+
+REACH_POSITION = 0.05  # m, x-y distance to the last set-point
+REACH_JOINT = 0.05     # rad, each leg
+STALL_WINDOW = 5.0     # s
+STALL_PROGRESS = 1e-3  # |q - q_d| (m and rad) must fall by more than this over the window
+
+
+def summarize(result: SimResult) -> dict[str, Any]:
+    """Exactly the keys of the --json summary (JSON types; SI units, angles in rad)."""
+    last = result.scenario.setpoints[-1].q
+    errors = np.array([configuration_error(q, last) for q in result.q])
+    position = np.hypot(errors[:, 0], errors[:, 1])
+    joint = np.abs(errors[:, 3:5]).max(axis=1)
+    final_goal = result.setpoint == len(result.scenario.setpoints) - 1
+    at_goal = final_goal & (position <= REACH_POSITION) & (joint <= REACH_JOINT)
+    reached = bool(at_goal[-1])
+    clearance = float(result.clearance.min())
+    return {
+        "reached": reached,
+        "time_to_reach": _entered(result.t, at_goal) if reached else None,
+        "final_q": [float(v) for v in result.q[-1]],
+        "final_position_error": float(position[-1]),
+        "final_joint_error": float(joint[-1]),
+        "max_h_balance": float(result.h_balance.max()),
+        "min_clearance": clearance if math.isfinite(clearance) else None,
+        "max_velocity_ratio": float(result.velocity_ratio.max(initial=0.0)),
+        "max_joint_limit_excess": float(result.joint_excess.max()),
+        "solver_failures": int(np.count_nonzero(~result.ok)),
+        "stalled": not reached and _stalled(result),
+        "steps": result.steps,
+        "sim_time": float(result.t[-1]),
+        "balance_model": result.params.balance_model,
+        "balance_enabled": result.params.enable_balance,
+    }
+
+
+def format_summary(summary: dict[str, Any], name: str) -> str:
+    """A few lines for the console."""
+    q = summary["final_q"]
+    if summary["reached"]:
+        outcome = f"reached at t = {summary['time_to_reach']:.2f} s"
+    else:
+        outcome = "NOT reached" + (" (stalled)" if summary["stalled"] else "")
+    balance = summary["balance_model"] + ("" if summary["balance_enabled"] else ", balance OFF")
+    clearance = summary["min_clearance"]
+    return "\n".join([
+        f"{name}: {outcome} after {summary['sim_time']:.2f} s, {summary['steps']} steps ({balance})",
+        (f"  final q = [{q[0]:.3f} m, {q[1]:.3f} m, {math.degrees(q[2]):.1f} deg, "
+         f"{math.degrees(q[3]):.1f} deg, {math.degrees(q[4]):.1f} deg]; error "
+         f"{summary['final_position_error']:.3f} m, legs "
+         f"{math.degrees(summary['final_joint_error']):.1f} deg"),
+        f"  max h_b = {summary['max_h_balance']:.2e} m, min clearance = "
+        + ("n/a" if clearance is None else f"{clearance:.4f} m")
+        + f", max |u|/u_lim = {summary['max_velocity_ratio']:.4f}, joint-limit excess = "
+        f"{summary['max_joint_limit_excess']:.1e} rad, solver failures = {summary['solver_failures']}",
+    ])
+
+
+def _entered(t: np.ndarray, inside: np.ndarray) -> float:
+    """Start of the final stretch of samples where `inside` holds (it holds at the last)."""
+    outside = np.flatnonzero(~inside)
+    return float(t[outside[-1] + 1] if len(outside) else t[0])
+
+
+def _stalled(result: SimResult) -> bool:
+    """No progress towards the final active goal over the last STALL_WINDOW seconds."""
+    goal = result.goal[-1]
+    first = int(np.searchsorted(result.t, result.t[-1] - STALL_WINDOW - 1e-9))
+    before = np.linalg.norm(configuration_error(result.q[first], goal))
+    after = np.linalg.norm(configuration_error(result.q[-1], goal))
+    return bool(before - after < STALL_PROGRESS)
