@@ -30,8 +30,8 @@ def default_config_path() -> Path:
 
         share = Path(get_package_share_directory("mirrax_control"))
         candidates.append(share / "config" / "mirrax.yaml")
-    except Exception:  # not in a ROS environment, or package not installed there
-        pass
+    except (ImportError, LookupError, ValueError):  # no ROS here, or not installed in its index
+        share = None
     for path in candidates:
         if path.is_file():
             return path
