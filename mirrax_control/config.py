@@ -5,6 +5,7 @@ The file's `/**: ros__parameters:` block is shared by every node and by the ROS-
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 from collections.abc import Mapping
@@ -25,13 +26,12 @@ def default_config_path() -> Path:
         Path(__file__).resolve().parents[1] / "config" / "mirrax.yaml",  # source tree, pip -e
         Path(sys.prefix) / "share" / "mirrax_control" / "config" / "mirrax.yaml",  # pip install
     ]
-    try:
+    # Installed in a ROS workspace (colcon): share/mirrax_control. No ROS (no AMENT_PREFIX_PATH:
+    # OSError), or not in its index: skip.
+    with contextlib.suppress(ImportError, LookupError, ValueError, OSError):
         from ament_index_python.packages import get_package_share_directory
 
-        share = Path(get_package_share_directory("mirrax_control"))
-        candidates.append(share / "config" / "mirrax.yaml")
-    except (ImportError, LookupError, ValueError):  # no ROS here, or not installed in its index
-        share = None
+        candidates.append(Path(get_package_share_directory("mirrax_control")) / "config" / "mirrax.yaml")
     for path in candidates:
         if path.is_file():
             return path
