@@ -24,16 +24,6 @@ from mirrax_control.model import RobotModel
 _WHEELS = np.arange(4)
 
 
-def leg_direction(phi: np.ndarray) -> np.ndarray:
-    """d(phi), shape (..., 2)."""
-    return np.stack([-np.sin(phi), np.cos(phi)], axis=-1)
-
-
-def rolling_direction(phi: np.ndarray) -> np.ndarray:
-    """e(phi) = -d'(phi), shape (..., 2)."""
-    return np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-
-
 def rotation(theta: float) -> np.ndarray:
     c, s = math.cos(theta), math.sin(theta)
     return np.array(((c, -s), (s, c)))

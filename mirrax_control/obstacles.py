@@ -80,11 +80,14 @@ def load_obstacles_file(path: str | Path) -> np.ndarray:
     return parse_obstacles(doc.get("obstacles", []), f"{path}: obstacles")
 
 
+def gaps(model: RobotModel, q: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+    """Each obstacle's gap to its nearest robot circle (m), (n_o,); negative when they overlap."""
+    circles, _ = circle_positions(model, q)
+    dist = np.linalg.norm(obstacles[None, :, :2] - circles[:, None, :], axis=-1)
+    return np.min(dist - model.circle_radius[:, None] - obstacles[None, :, 2], axis=0)
+
+
 def clearance(model: RobotModel, q: np.ndarray, obstacles: np.ndarray) -> float:
     """Smallest gap between a robot circle and an obstacle (m); negative when they overlap,
     +inf without obstacles."""
-    if len(obstacles) == 0:
-        return math.inf
-    circles, _ = circle_positions(model, q)
-    dist = np.linalg.norm(obstacles[None, :, :2] - circles[:, None, :], axis=-1)
-    return float(np.min(dist - model.circle_radius[:, None] - obstacles[None, :, 2]))
+    return float(np.min(gaps(model, q, obstacles))) if len(obstacles) else math.inf

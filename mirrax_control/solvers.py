@@ -7,6 +7,11 @@ only when the rows outgrow the capacity, which then doubles.
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -147,3 +152,21 @@ def make_backend(name: str) -> OsqpBackend | DaqpBackend:
             raise ValueError("controller.backend: 'daqp' needs the daqp package (pip install daqp)") from exc
         return DaqpBackend()
     raise ValueError(f"controller.backend: expected one of {', '.join(BACKENDS)}, got {name!r}")
+
+
+@contextlib.contextmanager
+def quiet_solver() -> Iterator[None]:
+    """File descriptor 1 to /dev/null: OSQP 1.x prints "Polishing not needed" from C on every
+    solve without an active constraint, whatever its verbose setting (osqp/osqp#785). Python's
+    sys.stdout is flushed first and works again afterwards; write progress to stderr meanwhile."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        ctypes.CDLL(None).fflush(None)  # C stdio's buffer goes to /dev/null too
+        os.dup2(saved, 1)
+        os.close(saved)

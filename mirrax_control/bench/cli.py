@@ -6,14 +6,12 @@ Prints a table (median, p99, max in ms) and, with --json, writes every number to
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import platform
 import sys
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from importlib import metadata
 from typing import Any
 
@@ -23,6 +21,7 @@ from mirrax_control.bench import fields, memory, steps, timing
 from mirrax_control.controller import Controller
 from mirrax_control.model import RobotModel, load_model
 from mirrax_control.params import ControllerParams, load_params
+from mirrax_control.solvers import quiet_solver
 
 COUNTS = (0, 10, 50, 200, 1000)
 FULL = {"samples": 1000, "memory_steps": 100_000, "duration": 120.0}
@@ -154,23 +153,6 @@ def format_report(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-@contextmanager
-def solver_prints_silenced() -> Iterator[None]:
-    """fd 1 to /dev/null: OSQP 1.x prints 'Polishing not needed ...' from C after every solve
-    without an active constraint, verbose or not (osqp/osqp#785), thousands of lines a run."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    with open(os.devnull, "w") as null:
-        os.dup2(null.fileno(), 1)
-    try:
-        yield
-    finally:
-        sys.stdout.flush()
-        ctypes.CDLL(None).fflush(None)  # C stdio's buffer goes to /dev/null too
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def main(args: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="mirrax-bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", metavar="OUT.json", help="write all results to this file")
@@ -190,7 +172,7 @@ def main(args: Sequence[str] | None = None) -> int:
         report = ros_loop.benchmark(ns.duration or size["duration"], ns.config)
         text = ros_loop.format_report(report)
     else:
-        with solver_prints_silenced():
+        with quiet_solver():
             report = benchmark(load_model(ns.config), load_params(ns.config), COUNTS, size["samples"],
                                size["memory_steps"], ns.seed)
         text = format_report(report)

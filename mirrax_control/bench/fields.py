@@ -14,6 +14,7 @@ import numpy as np
 from mirrax_control.constraints import balance_value
 from mirrax_control.kinematics import KinematicState, evaluate
 from mirrax_control.model import RobotModel
+from mirrax_control.obstacles import gaps
 from mirrax_control.params import ControllerParams
 
 NEAR = 4              # near obstacles in a field (fewer if the field is smaller)
@@ -52,10 +53,8 @@ def nearby_goal(model: RobotModel, q: np.ndarray, rng: np.random.Generator) -> n
 
 def clearance(model: RobotModel, params: ControllerParams, state: KinematicState,
               obstacles: np.ndarray) -> np.ndarray:
-    """Gap between each obstacle and the nearest robot circle (m), (n,)."""
-    dist = np.linalg.norm(obstacles[None, :, :2] - state.circles[:, None], axis=-1)
-    gap = dist - model.circle_radius[:, None] - obstacles[None, :, 2] - params.collision_margin
-    return gap.min(axis=0)
+    """Gap between each obstacle and the nearest robot circle, less the collision margin (m), (n,)."""
+    return gaps(model, state.q, obstacles) - params.collision_margin
 
 
 def obstacle_field(model: RobotModel, params: ControllerParams, state: KinematicState, n: int,

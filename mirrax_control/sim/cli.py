@@ -16,8 +16,9 @@ import yaml
 from mirrax_control.config import ConfigError
 from mirrax_control.params import BALANCE_MODELS
 from mirrax_control.sim.scenario import load_scenario, load_setup, start_warnings
-from mirrax_control.sim.simulator import Progress, SimOptions, quiet_solver, simulate
+from mirrax_control.sim.simulator import Progress, SimOptions, simulate
 from mirrax_control.sim.summary import format_summary, summarize
+from mirrax_control.solvers import quiet_solver
 
 
 def parser() -> argparse.ArgumentParser:

@@ -13,11 +13,8 @@ exactly the controller's q_dot.
 """
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -189,19 +186,3 @@ def _worse(a: Measures, b: Measures) -> Measures:
     return Measures(max(a.h_balance, b.h_balance), min(a.clearance, b.clearance),
                     max(a.joint_excess, b.joint_excess))
 
-
-@contextlib.contextmanager
-def quiet_solver() -> Iterator[None]:
-    """Send file descriptor 1 to /dev/null: OSQP 1.x prints "Polishing not needed" on every solve
-    without active constraints, whatever its verbose setting (osqp/osqp#785). Python's own
-    sys.stdout is flushed first and works again afterwards."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
