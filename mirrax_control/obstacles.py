@@ -23,9 +23,13 @@ Key = tuple[str, int]
 
 
 class ObstacleStore:
+    """The array the controller reads is built once per change, not once per control cycle."""
+
     def __init__(self, static: np.ndarray | None = None) -> None:
         self.static = np.zeros((0, 3)) if static is None else np.asarray(static, float).reshape(-1, 3)
         self._items: dict[Key, tuple[np.ndarray, float]] = {}  # key -> ([x, y, r], expiry time)
+        self._array: np.ndarray | None = None  # cache of array(); None after a change
+        self._next_expiry = math.inf
 
     def add(self, key: Key, x: float, y: float, r: float, expires: float = math.inf) -> None:
         """Insert or replace; ValueError on a non-finite value or a negative radius."""
@@ -33,24 +37,36 @@ class ObstacleStore:
         if not np.all(np.isfinite(circle)) or r < 0.0:
             raise ValueError(f"obstacle {key}: expected finite x, y and r >= 0, got {circle.tolist()}")
         self._items[key] = (circle, expires)
+        self._next_expiry = min(self._next_expiry, expires)
+        self._array = None
 
     def delete(self, key: Key) -> bool:
         """Remove one; False when it was not there."""
+        self._array = None
         return self._items.pop(key, None) is not None
 
     def delete_all(self) -> None:
         self._items.clear()
+        self._array = None
 
     def expire(self, now: float) -> None:
+        if now < self._next_expiry:
+            return
         self._items = {k: v for k, v in self._items.items() if v[1] > now}
+        self._next_expiry = min((v[1] for v in self._items.values()), default=math.inf)
+        self._array = None
 
     def __len__(self) -> int:
         return len(self.static) + len(self._items)
 
     def array(self) -> np.ndarray:
-        """(n, 3) world [x, y, r]: the static ones first, then the markers in insertion order."""
-        dynamic = [circle for circle, _ in self._items.values()]
-        return np.vstack([self.static, *dynamic]) if dynamic else self.static.copy()
+        """(n, 3) world [x, y, r], read-only: the static ones first, then the markers in
+        insertion order."""
+        if self._array is None:
+            dynamic = [circle for circle, _ in self._items.values()]
+            self._array = np.vstack([self.static, *dynamic]) if dynamic else self.static.copy()
+            self._array.flags.writeable = False
+        return self._array
 
 
 def parse_obstacles(items: Any, where: str = "obstacles") -> np.ndarray:
