@@ -9,23 +9,26 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from mirrax_control.constraints import build_families
+from mirrax_control.constraints import ChainedLabels, build_families
 from mirrax_control.kinematics import KinematicState, evaluate
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
-from mirrax_control.solvers import make_backend
+from mirrax_control.solvers import Solution, make_backend
 
-FEASIBILITY_TOL = 1e-6  # allowed row violation of an accepted solution (relative to 1 + |G v|)
-ACTIVE_TOL = 1e-5       # a row within this of a bound is reported active
+FEASIBILITY_TOL = 1e-6  # allowed row violation of an accepted solution (relative to 1 + max |G v|)
+ACTIVE_TOL = 1e-5       # a row within this of a bound is reported active (relative to 1 + max |G v|)
 _EYE = np.eye(5)
+_EYE.setflags(write=False)
+_NONE = np.zeros(0)  # the same P object every undamped step: the backend skips its update
 
 
-@dataclass(frozen=True)
-class QP:
+class QP(NamedTuple):
     """min 0.5 v'Pv + q'v  s.t.  lower <= g v <= upper: the problem of one step."""
 
     p: np.ndarray
@@ -33,7 +36,7 @@ class QP:
     g: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-    labels: tuple[str, ...]          # one per row
+    labels: ChainedLabels            # one per row
     h: dict[str, np.ndarray]         # h(q) of each family's rows ('rate' rows: NaN)
 
 
@@ -45,7 +48,7 @@ class StepStatus:
     iterations: int
     solve_time: float              # the solver's own solve time (s)
     h: dict[str, np.ndarray]       # h(q) of every row, by family ('rate' has NaN: plain bounds)
-    labels: tuple[str, ...]        # every row, in order
+    labels: Sequence[str]          # every row, in order
     active: tuple[str, ...]        # rows at their bound
     solver_time: float = 0.0       # wall time of the solver call(s) in this step (s)
     step_time: float = 0.0         # wall time of the whole step (s)
@@ -74,7 +77,8 @@ def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
 def configuration_error(q: np.ndarray, q_goal: np.ndarray) -> np.ndarray:
     """q~ = q - q_d with theta wrapped."""
     err = np.asarray(q, dtype=float) - q_goal
-    err[2] = wrap_angle(err[2])
+    wrapped = math.pi - (math.pi - float(err[2])) % (2.0 * math.pi)  # as wrap_angle, for a float
+    err[2] = wrapped + 2.0 * math.pi if wrapped <= -math.pi else wrapped
     return err
 
 
@@ -84,9 +88,10 @@ def check_array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> 
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:  # ragged nesting, strings, None entries
         raise ValueError(f"{name}: expected numbers of shape {shape}, got {value!r}") from exc
-    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
+    if arr.shape != shape and (arr.ndim != len(shape) or any(
+            s is not None and s != n for s, n in zip(shape, arr.shape))):
         raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if not math.isfinite(float(arr.sum())) and not np.isfinite(arr).all():  # sum: the fast test
         raise ValueError(f"{name}: non-finite value in {arr.tolist()}")
     return arr
 
@@ -110,7 +115,7 @@ class Controller:
         q_goal = check_array("q_goal", q_goal, (5,))
         obstacles = np.zeros((0, 3)) if obstacles is None else check_array("obstacles", obstacles,
                                                                            (None, 3))
-        if (obstacles[:, 2] < 0.0).any():
+        if len(obstacles) and obstacles[:, 2].min() < 0.0:
             raise ValueError(f"obstacles: negative radius in {obstacles[:, 2].tolist()}")
         state = evaluate(self.model, q)
         parts = [family.rows(state, obstacles) for family in self._families]
@@ -119,7 +124,7 @@ class Controller:
                 g=np.concatenate([r.g for r in parts]),
                 lower=np.concatenate([r.lower for r in parts]),
                 upper=np.concatenate([r.upper for r in parts]),
-                labels=tuple(label for r in parts for label in r.labels),
+                labels=ChainedLabels([r.labels for r in parts]),
                 h={family.name: r.h for family, r in zip(self._families, parts)})
         return state, qp
 
@@ -136,20 +141,17 @@ class Controller:
         solution = self._backend.solve(qp.p, qp.q, qp.g, qp.lower, qp.upper)
         solver_time = time.perf_counter() - solve_start
         v = np.asarray(solution.x, dtype=float)
-        gv = qp.g @ v if solution.solved else None
-        reason = self._check(solution.solved, solution.status, v, gv, qp)
+        reason, slack, tol = self._check(solution, v, qp)
         active: tuple[str, ...] = ()
         if reason:
             v = np.zeros(5)
             u = np.zeros(6)
         else:
             u = state.a @ v
-            ratio = float(np.max(np.abs(u) / self.params.u_lim))
+            ratio = float((np.abs(u) / self.params.u_lim).max())
             if self.params.enable_rate_limits and ratio > 1.0:  # within the tolerance of _check
                 v, u = v / ratio, u / ratio
-            tol = ACTIVE_TOL * (1.0 + np.abs(gv))
-            at_bound = (np.abs(gv - qp.upper) <= tol) | (np.abs(gv - qp.lower) <= tol)
-            active = tuple(qp.labels[i] for i in np.flatnonzero(at_bound))
+            active = qp.labels.pick(np.flatnonzero(slack <= ACTIVE_TOL * tol).tolist())
         status = StepStatus(ok=not reason, reason=reason, solver_status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
                             h=qp.h, labels=qp.labels, active=active, solver_time=solver_time,
@@ -157,14 +159,17 @@ class Controller:
         return StepResult(u=u, q_dot=v, status=status, state=state)
 
     @staticmethod
-    def _check(solved: bool, status: str, v: np.ndarray, gv: np.ndarray | None, qp: QP) -> str:
-        """'' when v is a usable solution, else why not."""
-        if not solved:
-            return f"solver: {status}"
-        if not (np.isfinite(v).all() and np.isfinite(gv).all()):
-            return "solver: non-finite solution"
-        if len(gv):
-            violation = float(np.maximum(qp.lower - gv, gv - qp.upper).max())
-            if violation > FEASIBILITY_TOL * (1.0 + float(np.abs(gv).max())):
-                return f"solver: solution violates a constraint by {violation:.3g}"
-        return ""
+    def _check(solution: Solution, v: np.ndarray, qp: QP) -> tuple[str, np.ndarray, float]:
+        """'' when v is a usable solution, else why not; and each row's slack (>= 0 where it
+        holds) and the unit of the tolerances, 1 + max |G v|."""
+        if not solution.solved:
+            return f"solver: {solution.status}", _NONE, 1.0
+        if v.shape != (5,) or not math.isfinite(float(v.sum())):  # NaN or inf (or overflowing)
+            return "solver: non-finite solution", _NONE, 1.0
+        gv = qp.g @ v
+        slack = np.minimum(qp.upper - gv, gv - qp.lower)
+        scale = 1.0 + float(np.abs(gv).max()) if len(gv) else 1.0
+        violation = -float(slack.min()) if len(gv) else 0.0
+        if not violation <= FEASIBILITY_TOL * scale:  # NaN: G v overflowed
+            return f"solver: solution violates a constraint by {violation:.3g}", slack, scale
+        return "", slack, scale

@@ -15,13 +15,13 @@ Eq. (2): q_dot = A^+ u (A has full column rank, so A^+ = (A^T A)^-1 A^T).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg.lapack import dposv
 
+from mirrax_control.geometry import features
 from mirrax_control.model import RobotModel
-
-_WHEELS = np.arange(4)
 
 
 def rotation(theta: float) -> np.ndarray:
@@ -29,77 +29,42 @@ def rotation(theta: float) -> np.ndarray:
     return np.array(((c, -s), (s, c)))
 
 
-def _legs(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d and e of the two legs, (2, 2) each (row = leg): the trigonometry, once per q."""
-    c1, s1, c2, s2 = math.cos(phi[0]), math.sin(phi[0]), math.cos(phi[1]), math.sin(phi[1])
-    return np.array(((-s1, c1), (-s2, c2))), np.array(((c1, s1), (c2, s2)))
+def _outputs(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
+    """Every KinematicState field but q and A^+, in order, from the linear map of geometry.py."""
+    kin = model.kinematic_map
+    return kin.split(kin.matrix @ features(q))
 
 
-def _wheels(model: RobotModel, d_leg: np.ndarray) -> np.ndarray:
-    return model.wheel_joint + model.wheel_distance[:, None] * d_leg[model.wheel_leg]
-
-
-def _wheels_jac(model: RobotModel, e_leg: np.ndarray) -> np.ndarray:
-    jac = np.zeros((4, 2, 2))
-    jac[_WHEELS, :, model.wheel_leg] = -model.wheel_distance[:, None] * e_leg[model.wheel_leg]
-    return jac
-
-
-def _com(model: RobotModel, d_leg: np.ndarray, e_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # Per leg, the first mass moment of its link and wheels along the leg; the joints' part is fixed.
-    com = model.leg_moment @ d_leg / model.total_mass
-    com[0] += model.joint_moment_x
-    return com, (-model.leg_moment / model.total_mass)[:, None].T * e_leg.T
-
-
-def _actuation(model: RobotModel, theta: float, d_leg: np.ndarray, e_leg: np.ndarray,
-               wheels: np.ndarray) -> np.ndarray:
-    leg = model.wheel_leg
-    d = d_leg[leg]
-    n = (e_leg[leg] + model.tan_roller[:, None] * d) / model.wheel_radius  # omega_i = n_i . v_i
-    a = model.actuation_template.copy()  # leg columns and the identity rows are constant
-    a[:4, 0:2] = n @ rotation(theta).T  # n_i^T R^T: body-frame velocity of the base
-    a[:4, 2] = n[:, 1] * wheels[:, 0] - n[:, 0] * wheels[:, 1]  # n_i . (z x p_i)
-    return a
-
-
-def _circles(model: RobotModel, q: np.ndarray, d_leg: np.ndarray,
-             e_leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    leg = model.circle_leg_index
-    reach = model.circle_reach[:, None]
-    rot = rotation(q[2])
-    world = q[:2] + (model.circle_anchor + reach * d_leg[leg]) @ rot.T
-    jac = model.circle_jac_template.copy()  # the identity in x, y
-    jac[:, 0, 2] = q[1] - world[:, 1]  # R (z x c_b) = z x (R c_b)
-    jac[:, 1, 2] = world[:, 0] - q[0]
-    jac[model.circle_index, :, 3 + leg] = (-reach * e_leg[leg]) @ rot.T  # zero for base circles
-    return world, jac
+def _named(model: RobotModel, q: np.ndarray) -> dict[str, np.ndarray]:
+    return dict(zip(model.kinematic_map.names, _outputs(model, q)))
 
 
 def wheel_positions(model: RobotModel, phi: np.ndarray) -> np.ndarray:
     """Wheel centres in b, (4, 2)."""
-    return _wheels(model, _legs(phi)[0])
+    return _named(model, np.array([0.0, 0.0, 0.0, *phi]))["wheels"]
 
 
 def wheel_position_jacobian(model: RobotModel, phi: np.ndarray) -> np.ndarray:
     """d p_i / d phi in b, (4, 2, 2): [wheel, coordinate, leg]."""
-    return _wheels_jac(model, _legs(phi)[1])
+    return _named(model, np.array([0.0, 0.0, 0.0, *phi]))["wheels_jac"]
 
 
 def center_of_mass(model: RobotModel, phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """CoM in b (2,) and its Jacobian with respect to phi (2, 2)."""
-    return _com(model, *_legs(phi))
+    out = _named(model, np.array([0.0, 0.0, 0.0, *phi]))
+    return out["com"], out["com_jac"]
 
 
 def actuation_matrix(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """A(q) of Eq. (1), (6, 5)."""
-    d_leg, e_leg = _legs(q[3:5])
-    return _actuation(model, q[2], d_leg, e_leg, _wheels(model, d_leg))
+    return _named(model, q)["a"]
 
 
 def pseudo_inverse(a: np.ndarray) -> np.ndarray:
-    """A^+ of Eq. (2) for a full-column-rank A, (5, 6)."""
-    return np.linalg.solve(a.T @ a, a.T)
+    """A^+ of Eq. (2) for a full-column-rank A, (5, 6): (A^T A)^-1 A^T by Cholesky (LAPACK dposv,
+    without numpy.linalg's per-call overhead, a third of the cost at this size)."""
+    _, a_pinv, info = dposv(a.T @ a, a.T)
+    return a_pinv if info == 0 else np.linalg.pinv(a)
 
 
 def configuration_rate(model: RobotModel, q: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -109,32 +74,25 @@ def configuration_rate(model: RobotModel, q: np.ndarray, u: np.ndarray) -> np.nd
 
 def circle_positions(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Collision circle centres in the world frame (n_c, 2) and their Jacobians J_c (n_c, 2, 5)."""
-    q = np.asarray(q, dtype=float)
-    return _circles(model, q, *_legs(q[3:5]))
+    out = _named(model, q)
+    return out["circles"], out["circles_jac"]
 
 
-@dataclass(frozen=True)
-class KinematicState:
+class KinematicState(NamedTuple):  # a tuple: built every step, at a third of a dataclass's cost
     """Everything the constraints need at one q, computed once per control step."""
 
     q: np.ndarray
     a: np.ndarray            # A(q), (6, 5)
-    a_pinv: np.ndarray       # A^+, (5, 6)
     wheels: np.ndarray       # wheel centres in b, (4, 2)
     wheels_jac: np.ndarray   # (4, 2, 2) with respect to phi
     com: np.ndarray          # CoM in b, (2,)
     com_jac: np.ndarray      # (2, 2) with respect to phi
     circles: np.ndarray      # collision circle centres in the world, (n_c, 2)
     circles_jac: np.ndarray  # J_c, (n_c, 2, 5)
+    a_pinv: np.ndarray       # A^+, (5, 6)
 
 
 def evaluate(model: RobotModel, q: np.ndarray) -> KinematicState:
     q = np.asarray(q, dtype=float)
-    d_leg, e_leg = _legs(q[3:5])
-    wheels = _wheels(model, d_leg)
-    a = _actuation(model, q[2], d_leg, e_leg, wheels)
-    com, com_jac = _com(model, d_leg, e_leg)
-    circles, circles_jac = _circles(model, q, d_leg, e_leg)
-    return KinematicState(q=q, a=a, a_pinv=pseudo_inverse(a), wheels=wheels,
-                          wheels_jac=_wheels_jac(model, e_leg), com=com, com_jac=com_jac,
-                          circles=circles, circles_jac=circles_jac)
+    out = _outputs(model, q)  # in the order of the fields above
+    return KinematicState(q, *out, pseudo_inverse(out[0]))

@@ -9,11 +9,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mirrax_control import config as cfg
+
+if TYPE_CHECKING:
+    from mirrax_control.geometry import KinematicMap
 
 
 @dataclass(frozen=True)
@@ -62,16 +65,6 @@ class RobotModel:
         return np.maximum(self.circle_leg, 0)
 
     @cached_property
-    def circle_index(self) -> np.ndarray:
-        return np.arange(len(self.circle_leg))
-
-    @cached_property
-    def circle_jac_template(self) -> np.ndarray:
-        jac = np.zeros((len(self.circle_leg), 2, 5))
-        jac[:, 0, 0] = jac[:, 1, 1] = 1.0
-        return jac
-
-    @cached_property
     def leg_moment(self) -> np.ndarray:
         """(2,) per leg, the first mass moment of its link and wheels along the leg (kg m)."""
         wheels = np.bincount(self.wheel_leg, self.wheel_distance, minlength=2)
@@ -95,6 +88,13 @@ class RobotModel:
     def circle_reach(self) -> np.ndarray:
         """(n_c,) distance along the leg of a leg circle, 0 for a base circle."""
         return np.where(self.circle_leg >= 0, self.circle_offset, 0.0)
+
+    @cached_property
+    def kinematic_map(self) -> KinematicMap:
+        """A(q) and every position and Jacobian as one linear map (geometry.py)."""
+        from mirrax_control.geometry import kinematic_map
+
+        return kinematic_map(self)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> RobotModel:

@@ -12,8 +12,7 @@ import ctypes
 import os
 import sys
 from collections.abc import Iterator
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import osqp
@@ -22,9 +21,10 @@ import scipy.sparse as sp
 INF = 1e30  # OSQP's infinity
 SETTINGS = {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True,
             "max_iter": 4000, "warm_starting": True}
-# Once a solve fails: a fresh, cold OSQP with a fixed rho and more iterations. ADMM with adaptive
-# rho can stall short of eps 1e-7 at max_iter on these QPs (about 3 % of the closed-loop steps of
-# random scenarios, and a robot stopped by the safe command meets the same QP again).
+# Once a solve fails or is only "solved inaccurate": a fresh, cold OSQP with a fixed rho and more
+# iterations. ADMM with adaptive rho can stall short of eps 1e-7 at max_iter on these QPs (about
+# 3 % of the closed-loop steps of random scenarios, and a robot stopped by the safe command meets
+# the same QP again).
 RETRY_SETTINGS = {**SETTINGS, "adaptive_rho": False, "max_iter": 20000, "warm_starting": False}
 BACKENDS = ("osqp", "daqp")
 _N = 5
@@ -39,8 +39,7 @@ def _csc_upper_index(n: int) -> tuple[np.ndarray, np.ndarray]:
 _P_INDEX = _csc_upper_index(_N)
 
 
-@dataclass(frozen=True)
-class Solution:
+class Solution(NamedTuple):
     x: np.ndarray
     solved: bool        # the backend reports a solution (accuracy is checked by the caller)
     status: str
@@ -62,7 +61,8 @@ class _FixedOsqp:
         self.a = np.zeros((_N, capacity))  # A^T, so that ravel() is A in column-major order
         self.lower = np.full(capacity, -INF)
         self.upper = np.full(capacity, INF)
-        self.p = p.copy()
+        self.p = p if not p.flags.writeable else p.copy()  # a read-only P is not changed under us
+        self.rows = 0  # rows of the last problem; those beyond are free (zero, infinite bounds)
 
 
 class OsqpBackend:
@@ -92,20 +92,23 @@ class OsqpBackend:
         fixed = self._for_rows(m, p)
         self.capacity = fixed.capacity
         fixed.a[:, :m] = g.T
-        fixed.a[:, m:] = 0.0
-        np.clip(lower, -INF, INF, out=fixed.lower[:m])
-        np.clip(upper, -INF, INF, out=fixed.upper[:m])
-        fixed.lower[m:], fixed.upper[m:] = -INF, INF
-        if not np.array_equal(p, fixed.p):
+        fixed.lower[:m], fixed.upper[:m] = lower, upper  # update() clips +-inf to OSQP's INF
+        if m < fixed.rows:  # free the rows the last problem used beyond these
+            fixed.a[:, m:fixed.rows] = 0.0
+            fixed.lower[m:fixed.rows], fixed.upper[m:fixed.rows] = -INF, INF
+        fixed.rows = m
+        if p is not fixed.p and not np.array_equal(p, fixed.p):
             fixed.solver.update(Px=p[_P_INDEX])
-            fixed.p = p.copy()
+            fixed.p = p if not p.flags.writeable else p.copy()
         fixed.solver.update(q=q, Ax=fixed.a.ravel(), l=fixed.lower, u=fixed.upper)
         result = fixed.solver.solve(raise_error=False)
         iterations, solve_time = int(result.info.iter), float(result.info.solve_time)
-        if not _solved(result):
-            result = self._retry(fixed, p, q, g)
-            iterations += int(result.info.iter)
-            solve_time += float(result.info.solve_time)
+        if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:  # also when inaccurate
+            retry = self._retry(fixed, p, q, g)
+            iterations += int(retry.info.iter)
+            solve_time += float(retry.info.solve_time)
+            if _solved(retry) or not _solved(result):  # else keep the inaccurate first answer
+                result = retry
         return Solution(result.x, _solved(result), result.info.status, iterations, solve_time)
 
     @staticmethod
@@ -114,7 +117,8 @@ class OsqpBackend:
         m = len(g)
         solver = osqp.OSQP()
         solver.setup(sp.triu(sp.csc_matrix(p), format="csc"), q, sp.csc_matrix(g),
-                     fixed.lower[:m], fixed.upper[:m], **RETRY_SETTINGS)
+                     np.clip(fixed.lower[:m], -INF, INF), np.clip(fixed.upper[:m], -INF, INF),
+                     **RETRY_SETTINGS)
         result = solver.solve(raise_error=False)
         if _solved(result):
             y = np.zeros(fixed.capacity)
@@ -135,7 +139,7 @@ class DaqpBackend:
 
         lo = np.clip(lower, -INF, INF)
         up = np.clip(upper, -INF, INF)
-        x, _, exitflag, info = daqp.solve(np.ascontiguousarray(p), np.ascontiguousarray(q),
+        x, _, exitflag, info = daqp.solve(np.array(p, order="C"), np.ascontiguousarray(q),  # writable
                                           np.ascontiguousarray(g), up, lo,
                                           np.zeros(len(lo), dtype=np.int32))
         return Solution(np.asarray(x), exitflag >= 1, f"daqp exitflag {exitflag}",

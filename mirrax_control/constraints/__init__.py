@@ -7,8 +7,9 @@ lower <= G v <= upper, and the values of its vector-field functions h (h <= 0 is
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
+from collections.abc import Sequence
+from itertools import accumulate
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -17,17 +18,63 @@ from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
 
 
-@dataclass(frozen=True)
-class Rows:
+class Rows(NamedTuple):  # a tuple: built several times a step, at a third of a dataclass's cost
     g: np.ndarray            # (m, 5) coefficients on v = q_dot
     lower: np.ndarray        # (m,), -inf where one-sided
     upper: np.ndarray        # (m,)
     h: np.ndarray            # (m,) h(q) of each row; NaN where the row is a plain bound
-    labels: tuple[str, ...]  # one name per row, for status and diagnostics
+    labels: Sequence[str]    # one name per row, for status and diagnostics
 
     @staticmethod
     def empty() -> Rows:
         return Rows(np.zeros((0, 5)), np.zeros(0), np.zeros(0), np.zeros(0), ())
+
+
+class PairLabels(Sequence[str]):
+    """'{prefix}{i}-o{j}' of row k for the pairs (i[k], j[k]), each named when asked for: a step
+    can have hundreds of rows, and its status names only the active ones."""
+
+    def __init__(self, prefix: str, i: np.ndarray, j: np.ndarray) -> None:
+        self._prefix, self._i, self._j = prefix, i, j
+
+    def __len__(self) -> int:
+        return len(self._i)
+
+    def __getitem__(self, k: int) -> str:  # type: ignore[override]  # no slices
+        if not -len(self) <= k < len(self):
+            raise IndexError(k)
+        return f"{self._prefix}{self._i[k]}-o{self._j[k]}"
+
+
+class ChainedLabels(Sequence[str]):
+    """The labels of several families' rows, in order, without copying them."""
+
+    def __init__(self, parts: Sequence[Sequence[str]]) -> None:
+        self._parts = parts
+        self._ends = list(accumulate(len(p) for p in parts))
+
+    def __len__(self) -> int:
+        return self._ends[-1] if self._ends else 0
+
+    def __getitem__(self, k: int) -> str:  # type: ignore[override]  # no slices
+        if not -len(self) <= k < len(self):
+            raise IndexError(k)
+        k %= len(self)
+        for part, end in zip(self._parts, self._ends):
+            if k < end:
+                return part[k - end + len(part)]
+        raise IndexError(k)
+
+    def pick(self, indices: Sequence[int]) -> tuple[str, ...]:
+        """The labels of these rows (ascending), in one pass over the parts."""
+        out, start, parts = [], 0, iter(zip(self._parts, self._ends))
+        part, end = next(parts, ((), 0))
+        for k in indices:
+            while k >= end:
+                start = end
+                part, end = next(parts)
+            out.append(part[k - start])
+        return tuple(out)
 
 
 class ConstraintFamily(Protocol):

@@ -34,23 +34,28 @@ def support_line(state: KinematicState, margin: float,
     take over within one control step: their rows are kept too, so that the switch of the
     support wheel between two samples cannot cross the constraint.
     """
-    y = state.wheels[:, 1].tolist()  # four wheels: plain floats are faster than numpy here
+    wheels, h, grad = _candidates(state, margin, [0.0] * 4 if band is None else band.tolist())
+    return np.array(h), np.array(grad), np.array(wheels)
+
+
+def _candidates(state: KinematicState, margin: float, band: list[float]
+                ) -> tuple[list[int], list[float], list[tuple[float, float]]]:
+    """support_line in plain floats: four wheels cost a fraction of numpy's per-call overhead."""
+    y = state.wheels[:, 1].tolist()
     com_y = float(state.com[1])
     sigma = 1.0 if com_y >= 0.0 else -1.0
-    h = [margin - sigma * (com_y - yi) for yi in y]
     near = [abs(yi) for yi in y]
     nearest = min(near)
-    w = min((i for i in range(4) if near[i] - nearest <= 1e-9), key=h.__getitem__)
-    reach = [0.0] * 4 if band is None else band.tolist()
-    wheels = [w, *(i for i in range(4) if i != w and near[i] - nearest <= reach[i])]
+    w = min((i for i in range(4) if near[i] - nearest <= 1e-9), key=lambda i: sigma * y[i])
+    wheels = [w, *(i for i in range(4) if i != w and near[i] - nearest <= band[i])]
     # A candidate across x_b from the support wheel takes over only as the CoM crosses x_b too
     # (one leg each way: the nearest wheel is on the side opposite the CoM), so its row is h_b
     # with the side flipped; with sigma's, its h would be > 0 and the QP infeasible.
-    sigmas = np.array([sigma if (y[i] >= 0.0) == (y[w] >= 0.0) else -sigma for i in wheels])
-    index = np.array(wheels)
-    h_rows = margin - sigmas * (com_y - state.wheels[index, 1])
-    grad = -sigmas[:, None] * (state.com_jac[1][None, :] - state.wheels_jac[index, 1])
-    return h_rows, grad, index
+    sigmas = [sigma if (y[i] >= 0.0) == (y[w] >= 0.0) else -sigma for i in wheels]
+    (jc1, jc2), jw = state.com_jac[1].tolist(), state.wheels_jac[:, 1].tolist()
+    h = [margin - s * (com_y - y[i]) for s, i in zip(sigmas, wheels)]
+    grad = [(s * (jw[i][0] - jc1), s * (jw[i][1] - jc2)) for s, i in zip(sigmas, wheels)]
+    return wheels, h, grad
 
 
 class SupportLine:
@@ -60,15 +65,14 @@ class SupportLine:
         self._margin, self._eta = params.balance_margin, params.eta_balance
         # The gap between two wheels' |y_b| closes at most at (L_i + L_j) phi_dot_max.
         reach = params.dt * float(np.max(params.u_lim[4:])) * model.wheel_distance
-        self._band = reach + reach.min()
+        self._band = (reach + reach.min()).tolist()
+        self._labels = [f"balance:support_line:W{w + 1}" for w in range(4)]
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
-        h, grad, wheels = support_line(state, self._margin, self._band)
-        g = np.zeros((len(h), 5))
-        g[:, 3:5] = grad
-        labels = tuple(f"balance:support_line:W{w + 1}" for w in wheels)
+        wheels, h, grad = _candidates(state, self._margin, self._band)
+        eta = self._eta
         # A candidate (not yet the support wheel) may have h > 0 while h_b <= 0: its row only
         # stops that h from growing, so that it never drives a balanced robot at rest.
-        upper = -self._eta * h
-        upper[1:] = -self._eta * np.minimum(h[1:], 0.0)
-        return Rows(g, np.full(len(h), -np.inf), upper, h, labels)
+        upper = [-eta * h[0], *(-eta * min(hi, 0.0) for hi in h[1:])]
+        return Rows(np.array([(0.0, 0.0, 0.0, gx, gy) for gx, gy in grad]), np.full(len(h), -np.inf),
+                    np.array(upper), np.array(h), tuple(self._labels[w] for w in wheels))

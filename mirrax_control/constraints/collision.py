@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mirrax_control.constraints import Rows
+from mirrax_control.constraints import PairLabels, Rows
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
@@ -23,31 +23,29 @@ class CircleCollision:
     name = "collision"
 
     def __init__(self, model: RobotModel, params: ControllerParams) -> None:
-        self._radius = model.circle_radius
-        self._margin = params.collision_margin
+        self._d_robot = (model.circle_radius + params.collision_margin)[:, None]  # d_ij - r_j
         self._eta = params.eta_collision
         self._u_lim = params.u_lim
         self._cull = params.cull_obstacles and params.enable_rate_limits
 
     def circle_speed_bound(self, state: KinematicState) -> np.ndarray:
         """s_i: the fastest circle i can move within the rate limits, (n_c,)."""
-        n_c = len(state.circles)
-        m = (state.circles_jac.reshape(2 * n_c, 5) @ state.a_pinv).reshape(n_c, 2, 6)
-        return np.sqrt(m[:, 0] ** 2 + m[:, 1] ** 2) @ self._u_lim  # per unit u_k, times u_lim
+        m = state.circles_jac.reshape(-1, 5) @ state.a_pinv  # rows x0, y0, x1, y1, ...
+        return np.hypot(m[0::2], m[1::2]) @ self._u_lim  # per unit u_k, times u_lim
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         if len(obstacles) == 0:
             return Rows.empty()
         diff = obstacles[None, :, :2] - state.circles[:, None, :]  # (n_c, n_o, 2)
         dist2 = np.einsum("ijk,ijk->ij", diff, diff)
-        d = self._radius[:, None] + obstacles[None, :, 2] + self._margin
+        d = self._d_robot + obstacles[:, 2]
         h = d * d - dist2
-        if self._cull:
-            bound = 2.0 * np.sqrt(dist2) * self.circle_speed_bound(state)[:, None]
-            ci, oj = np.nonzero(self._eta * -h <= bound)
+        if self._cull:  # keep eta (dist^2 - d^2) <= 2 dist s_i, i.e. h >= -(2 / eta) s_i dist
+            reach = self.circle_speed_bound(state) * (-2.0 / self._eta)
+            ci, oj = np.nonzero(h >= np.sqrt(dist2) * reach[:, None])
         else:
             ci, oj = np.indices(h.shape).reshape(2, -1)
-        g = 2.0 * np.einsum("pk,pkn->pn", diff[ci, oj], state.circles_jac[ci])
-        labels = tuple(f"collision:c{i}-o{j}" for i, j in zip(ci.tolist(), oj.tolist()))
+        g = np.einsum("pk,pkn->pn", diff[ci, oj], state.circles_jac[ci])
         hij = h[ci, oj]
-        return Rows(g, np.full(len(ci), -np.inf), -self._eta * hij, hij, labels)
+        return Rows(g + g, np.full(len(ci), -np.inf), -self._eta * hij, hij,
+                    PairLabels("collision:c", ci, oj))

@@ -19,10 +19,13 @@ class JointLimits:
     name = "joint"
 
     def __init__(self, model: RobotModel, params: ControllerParams) -> None:
-        self._lower, self._upper = model.joint_lower, model.joint_upper
+        self._lower, self._upper = model.joint_lower.tolist(), model.joint_upper.tolist()
         self._eta = params.eta_joint
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
-        phi = state.q[3:5]
-        h = np.maximum(phi - self._upper, self._lower - phi)
-        return Rows(B, self._eta * (self._lower - phi), self._eta * (self._upper - phi), h, LABELS)
+        phi = state.q.tolist()[3:5]  # two joints: plain floats
+        below = [lo - p for lo, p in zip(self._lower, phi)]  # phi_l - phi
+        above = [up - p for up, p in zip(self._upper, phi)]  # phi_u - phi
+        eta = self._eta
+        return Rows(B, np.array([eta * x for x in below]), np.array([eta * x for x in above]),
+                    np.array([max(-a, b) for a, b in zip(above, below)]), LABELS)

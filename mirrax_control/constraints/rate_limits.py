@@ -14,7 +14,11 @@ class RateLimits:
     name = "rate"
 
     def __init__(self, params: ControllerParams) -> None:
-        self._u_lim = params.u_lim
+        self._upper = params.u_lim.copy()
+        self._lower = -self._upper
+        self._h = np.full(6, np.nan)
+        for constant in (self._upper, self._lower, self._h):  # shared by every step's rows
+            constant.setflags(write=False)
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
-        return Rows(state.a, -self._u_lim, self._u_lim, np.full(6, np.nan), LABELS)
+        return Rows(state.a, self._lower, self._upper, self._h, LABELS)
