@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -24,8 +24,8 @@ from mirrax_control.solvers import Solution, make_backend
 FEASIBILITY_TOL = 1e-6  # allowed row violation of an accepted solution (relative to 1 + max |G v|)
 ACTIVE_TOL = 1e-5       # a row within this of a bound is reported active (relative to 1 + max |G v|)
 _EYE = np.eye(5)
-_EYE.setflags(write=False)
-_NONE = np.zeros(0)  # the same P object every undamped step: the backend skips its update
+_EYE.setflags(write=False)  # the same P object every undamped step: the backend skips its update
+_NONE = np.zeros(0)
 
 
 class QP(NamedTuple):
@@ -48,10 +48,18 @@ class StepStatus:
     iterations: int
     solve_time: float              # the solver's own solve time (s)
     h: dict[str, np.ndarray]       # h(q) of every row, by family ('rate' has NaN: plain bounds)
-    labels: Sequence[str]          # every row, in order
-    active: tuple[str, ...]        # rows at their bound
+    labels: ChainedLabels          # every row, in order
+    slack: np.ndarray = field(repr=False)  # of each row: >= 0 where it holds (empty if not ok)
+    tolerance: float               # a row with slack within this is at its bound
     solver_time: float = 0.0       # wall time of the solver call(s) in this step (s)
     step_time: float = 0.0         # wall time of the whole step (s)
+
+    @cached_property
+    def active(self) -> tuple[str, ...]:
+        """The rows at their bound (named when asked for: diagnostics, not the command)."""
+        if not self.ok or not len(self.slack):
+            return ()
+        return self.labels.pick(np.flatnonzero(self.slack <= self.tolerance).tolist())
 
     def h_max(self, family: str) -> float:
         """Largest h of a family (-inf when it has no rows)."""
@@ -141,8 +149,7 @@ class Controller:
         solution = self._backend.solve(qp.p, qp.q, qp.g, qp.lower, qp.upper)
         solver_time = time.perf_counter() - solve_start
         v = np.asarray(solution.x, dtype=float)
-        reason, slack, tol = self._check(solution, v, qp)
-        active: tuple[str, ...] = ()
+        reason, slack, scale = self._check(solution, v, qp)
         if reason:
             v = np.zeros(5)
             u = np.zeros(6)
@@ -151,10 +158,10 @@ class Controller:
             ratio = float((np.abs(u) / self.params.u_lim).max())
             if self.params.enable_rate_limits and ratio > 1.0:  # within the tolerance of _check
                 v, u = v / ratio, u / ratio
-            active = qp.labels.pick(np.flatnonzero(slack <= ACTIVE_TOL * tol).tolist())
         status = StepStatus(ok=not reason, reason=reason, solver_status=solution.status,
                             iterations=solution.iterations, solve_time=solution.solve_time,
-                            h=qp.h, labels=qp.labels, active=active, solver_time=solver_time,
+                            h=qp.h, labels=qp.labels, slack=slack, tolerance=ACTIVE_TOL * scale,
+                            solver_time=solver_time,
                             step_time=time.perf_counter() - start)
         return StepResult(u=u, q_dot=v, status=status, state=state)
 

@@ -29,10 +29,11 @@ _X, _Y = 15, 16    # x and y in F
 
 def features(q: np.ndarray) -> np.ndarray:
     """F(q), (17,)."""
-    x, y, theta, phi1, phi2 = (float(v) for v in q)
-    f = [1.0, math.cos(phi1), math.sin(phi1), math.cos(phi2), math.sin(phi2)]
+    x, y, theta, phi1, phi2 = q.tolist()
+    c1, s1, c2, s2 = math.cos(phi1), math.sin(phi1), math.cos(phi2), math.sin(phi2)
     c, s = math.cos(theta), math.sin(theta)
-    return np.array([*f, *(c * v for v in f), *(s * v for v in f), x, y])
+    return np.array((1.0, c1, s1, c2, s2, c, c * c1, c * s1, c * c2, c * s2,
+                     s, s * c1, s * s1, s * c2, s * s2, x, y))
 
 
 def _cos(leg: int) -> int:

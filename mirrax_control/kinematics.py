@@ -11,6 +11,7 @@ Eq. (1): u = A(q) q_dot with A = [D_w; 0 I]. Row i of D_w is the Mecanum relatio
 omega_i = (v_roll + tan(gamma_i) v_axle) / r applied to the velocity of wheel centre i in b:
 R(theta)^T [x_dot, y_dot] + theta_dot z x p_i + dp_i/dphi phi_dot, with dp_i/dphi = -L_i e(phi).
 Eq. (2): q_dot = A^+ u (A has full column rank, so A^+ = (A^T A)^-1 A^T).
+All of it but A^+ is one matrix product per q: the linear map of geometry.py.
 """
 from __future__ import annotations
 

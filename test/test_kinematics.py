@@ -164,6 +164,10 @@ def test_evaluate_bundles_consistent_values() -> None:
     np.testing.assert_allclose(s.com, com(q[3:5]), atol=1e-12)
     np.testing.assert_allclose(s.circles, circle_centres(q), atol=1e-12)
     assert s.circles_jac.shape == (len(s.circles), 2, 5)
+    # The one linear map of geometry.py, cut in the order of the fields.
+    np.testing.assert_allclose(s.wheels_jac, kin.wheel_position_jacobian(MODEL, q[3:5]), atol=1e-12)
+    np.testing.assert_allclose(s.com_jac, kin.center_of_mass(MODEL, q[3:5])[1], atol=1e-12)
+    np.testing.assert_allclose(s.circles_jac, kin.circle_positions(MODEL, q)[1], atol=1e-12)
 
 
 def test_rotation_is_counter_clockwise() -> None:

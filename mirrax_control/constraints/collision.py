@@ -36,16 +36,21 @@ class CircleCollision:
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         if len(obstacles) == 0:
             return Rows.empty()
-        diff = obstacles[None, :, :2] - state.circles[:, None, :]  # (n_c, n_o, 2)
-        dist2 = np.einsum("ijk,ijk->ij", diff, diff)
-        d = self._d_robot + obstacles[:, 2]
+        # (n_c, n_o) arrays with the obstacles along the fast axis: numpy's inner loops then run
+        # over n_o, not over a length-2 coordinate axis (several times faster at this size).
+        ox, oy, r = obstacles.T
+        cx, cy = state.circles.T
+        dx, dy = ox - cx[:, None], oy - cy[:, None]  # p_obs_j - p_c_i
+        dist2 = dx * dx + dy * dy
+        d = self._d_robot + r
         h = d * d - dist2
         if self._cull:  # keep eta (dist^2 - d^2) <= 2 dist s_i, i.e. h >= -(2 / eta) s_i dist
             reach = self.circle_speed_bound(state) * (-2.0 / self._eta)
             ci, oj = np.nonzero(h >= np.sqrt(dist2) * reach[:, None])
         else:
             ci, oj = np.indices(h.shape).reshape(2, -1)
-        g = np.einsum("pk,pkn->pn", diff[ci, oj], state.circles_jac[ci])
+        jac = state.circles_jac[ci]  # (k, 2, 5)
+        g = dx[ci, oj][:, None] * jac[:, 0] + dy[ci, oj][:, None] * jac[:, 1]
         hij = h[ci, oj]
         return Rows(g + g, np.full(len(ci), -np.inf), -self._eta * hij, hij,
                     PairLabels("collision:c", ci, oj))
