@@ -41,8 +41,8 @@ def support_line(state: KinematicState, margin: float,
 def _candidates(state: KinematicState, margin: float, band: list[float]
                 ) -> tuple[list[int], list[float], list[tuple[float, float]]]:
     """support_line in plain floats: four wheels cost a fraction of numpy's per-call overhead."""
-    y = state.wheels[:, 1].tolist()
-    com_y = float(state.com[1])
+    y = [p[1] for p in state.wheels.tolist()]
+    com_y = state.com.tolist()[1]
     sigma = 1.0 if com_y >= 0.0 else -1.0
     near = [abs(yi) for yi in y]
     nearest = min(near)
@@ -52,9 +52,9 @@ def _candidates(state: KinematicState, margin: float, band: list[float]
     # (one leg each way: the nearest wheel is on the side opposite the CoM), so its row is h_b
     # with the side flipped; with sigma's, its h would be > 0 and the QP infeasible.
     sigmas = [sigma if (y[i] >= 0.0) == (y[w] >= 0.0) else -sigma for i in wheels]
-    (jc1, jc2), jw = state.com_jac[1].tolist(), state.wheels_jac[:, 1].tolist()
+    (jc1, jc2), jw = state.com_jac.tolist()[1], state.wheels_jac.tolist()
     h = [margin - s * (com_y - y[i]) for s, i in zip(sigmas, wheels)]
-    grad = [(s * (jw[i][0] - jc1), s * (jw[i][1] - jc2)) for s, i in zip(sigmas, wheels)]
+    grad = [(s * (jw[i][1][0] - jc1), s * (jw[i][1][1] - jc2)) for s, i in zip(sigmas, wheels)]
     return wheels, h, grad
 
 
@@ -67,6 +67,9 @@ class SupportLine:
         reach = params.dt * float(np.max(params.u_lim[4:])) * model.wheel_distance
         self._band = (reach + reach.min()).tolist()
         self._labels = [f"balance:support_line:W{w + 1}" for w in range(4)]
+        self._lower = [np.full(k, -np.inf) for k in range(5)]  # by row count, shared
+        for lower in self._lower:
+            lower.setflags(write=False)
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         wheels, h, grad = _candidates(state, self._margin, self._band)
@@ -74,5 +77,5 @@ class SupportLine:
         # A candidate (not yet the support wheel) may have h > 0 while h_b <= 0: its row only
         # stops that h from growing, so that it never drives a balanced robot at rest.
         upper = [-eta * h[0], *(-eta * min(hi, 0.0) for hi in h[1:])]
-        return Rows(np.array([(0.0, 0.0, 0.0, gx, gy) for gx, gy in grad]), np.full(len(h), -np.inf),
+        return Rows(np.array([(0.0, 0.0, 0.0, gx, gy) for gx, gy in grad]), self._lower[len(h)],
                     np.array(upper), np.array(h), tuple(self._labels[w] for w in wheels))

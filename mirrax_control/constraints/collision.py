@@ -46,11 +46,21 @@ class CircleCollision:
         h = d * d - dist2
         if self._cull:  # keep eta (dist^2 - d^2) <= 2 dist s_i, i.e. h >= -(2 / eta) s_i dist
             reach = self.circle_speed_bound(state) * (-2.0 / self._eta)
-            ci, oj = np.nonzero(h >= np.sqrt(dist2) * reach[:, None])
+            pair = np.flatnonzero(h >= np.sqrt(dist2) * reach[:, None])  # index into (n_c, n_o)
         else:
-            ci, oj = np.indices(h.shape).reshape(2, -1)
+            pair = np.arange(h.size)
+        ci = pair // len(obstacles)
         jac = state.circles_jac[ci]  # (k, 2, 5)
-        g = dx[ci, oj][:, None] * jac[:, 0] + dy[ci, oj][:, None] * jac[:, 1]
-        hij = h[ci, oj]
-        return Rows(g + g, np.full(len(ci), -np.inf), -self._eta * hij, hij,
-                    PairLabels("collision:c", ci, oj))
+        g = dx.ravel()[pair][:, None] * jac[:, 0] + dy.ravel()[pair][:, None] * jac[:, 1]
+        hij = h.ravel()[pair]
+        return Rows(g + g, _minus_inf(len(pair)), -self._eta * hij, hij,
+                    PairLabels("collision:c", ci, pair % len(obstacles)))
+
+
+_MINUS_INF = np.full(64, -np.inf)
+_MINUS_INF.setflags(write=False)
+
+
+def _minus_inf(n: int) -> np.ndarray:
+    """n times -inf (read-only: shared by the steps, up to 64 rows)."""
+    return _MINUS_INF[:n] if n <= len(_MINUS_INF) else np.full(n, -np.inf)
