@@ -51,6 +51,7 @@
 /**/setpoint_node:
   ros__parameters:
     rate_hz: 20.0                          # control rate (Hz); controller.dt must be 1 / rate_hz
+    trigger: input                         # input (a pose runs the cycle; the timer is a watchdog) | timer
     input_timeout: 0.25                    # pose or joint_states older than this (s): safe command
     pose_source: odom                      # odom (nav_msgs/Odometry) | pose (geometry_msgs/PoseStamped)
     joint_names: [phi1, phi2]              # joint_states names of leg joints 1 and 2

@@ -63,8 +63,10 @@ def test_summary_statistics():
 def test_ros_loop_statistics():
     """Commands every 50 ms with one missing, odom every 20 ms, two diagnostics 1 s apart."""
     commands = [0.05 * k for k in range(40) if k != 10]
-    diagnostics = [(0.0, {"cycles": "0", "latency_p50_ms": "3", "latency_p99_ms": "9", "mode": "tracking"}),
-                   (1.0, {"cycles": "19", "latency_p50_ms": "5", "latency_p99_ms": "7", "mode": "tracking"})]
+    diagnostics = [(0.0, {"cycles": "0", "latency_p50_ms": "3", "latency_p99_ms": "9", "mode": "tracking",
+                          "trigger": "input", "timer_cycles": "4"}),
+                   (1.0, {"cycles": "19", "latency_p50_ms": "5", "latency_p99_ms": "7", "mode": "tracking",
+                          "trigger": "input", "timer_cycles": "5"})]
     probe = SimpleNamespace(commands=commands, odom=[0.02 * k - 0.001 for k in range(100)],
                             diagnostics=diagnostics)
     report = ros_loop.summarize(probe, 20.0, 2.0)
@@ -74,3 +76,7 @@ def test_ros_loop_statistics():
     assert report["inside"]["latency_p50_ms"] == 4.0 and report["inside"]["latency_p99_ms"] == 9.0
     assert report["outside"]["latency"]["max_ms"] < 20.0
     assert report["inside"]["modes"] == {"tracking": 2}
+    assert report["inside"]["trigger"] == "input"
+    assert report["inside"]["timer_cycles"] == 1 and report["inside"]["cycles"] == 19
+    assert "trigger input" in ros_loop.format_report({"obstacles": 50, "domain_id": 0, "logs": "",
+                                                       "rates": {"20": report}})

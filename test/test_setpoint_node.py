@@ -1,5 +1,5 @@
 """setpoint_node over real DDS, with a test node publishing odom and joint_states (no mock robot).
-Domain ids 10-22."""
+Domain ids 10-22, 38-41."""
 import math
 import os
 import subprocess
@@ -36,21 +36,30 @@ CONFIG = ROOT / "config" / "mirrax.yaml"
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 Q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.3])
+PERIOD = 0.05  # s, of the default rate_hz 20
+# Half a period. A pose that runs the cycle (trigger input) waits for the step only, a few ms; one
+# that waits for the next tick (trigger timer) waits up to a period: ~45 ms after robot_after_tick.
+LATENCY_BOUND = 0.025
 
 
 class FakeRobot:
-    """Publishes a fixed odom (or pose) and joint_states at 50 Hz from the probe node."""
+    """Publishes a fixed odom (or pose) and joint_states every `period` s (default 50 Hz) from the
+    probe node; pose_times: when each pose was published."""
 
-    def __init__(self, node, q=Q0, names=("wheel1", "phi1", "phi2"), pose_topic="odom"):
+    def __init__(self, node, q=Q0, names=("wheel1", "phi1", "phi2"), pose_topic="odom", period=0.02):
         self.q = np.array(q, dtype=float)
         self.names = list(names)
         self.send_pose = self.send_joints = True
         self.nan_x = False
-        self.last_pose = None
+        self.pose_times = []
         kind = Odometry if pose_topic == "odom" else PoseStamped
         self.pose_pub = node.create_publisher(kind, pose_topic, qos_profile_sensor_data)
         self.joint_pub = node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
-        node.create_timer(0.02, self._tick)
+        node.create_timer(period, self._tick)
+
+    @property
+    def last_pose(self):
+        return self.pose_times[-1] if self.pose_times else None
 
     def _tick(self):
         if self.send_pose:
@@ -61,7 +70,7 @@ class FakeRobot:
             pose.position.y = self.q[1]
             pose.orientation.z, pose.orientation.w = math.sin(self.q[2] / 2), math.cos(self.q[2] / 2)
             self.pose_pub.publish(msg)
-            self.last_pose = time.monotonic()
+            self.pose_times.append(time.monotonic())
         if self.send_joints:
             legs = {"phi1": self.q[3], "phi2": self.q[4], "wheel1": math.nan}  # others ignored
             self.joint_pub.publish(JointState(name=self.names, position=[legs[n] for n in self.names]))
@@ -82,6 +91,18 @@ def goal(r, x=0.3, y=0.0, yaw=0.0, frame="odom"):
 
 def moving(cmd):
     return cmd is not None and np.max(np.abs(cmd.data)) > 1e-3
+
+
+def diag_values(msg):
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+def robot_after_tick(r, wheels):
+    """A FakeRobot at the control rate whose poses go out just after setpoint_node's timer ticks,
+    the worst phase for a timer-run cycle: its timer starts as a tick's wheel command arrives."""
+    count = len(wheels.messages)
+    assert r.spin_until(lambda: len(wheels.messages) > count, 5.0)
+    return FakeRobot(r.probe, period=PERIOD)
 
 
 def test_waits_for_input_then_for_a_goal():
@@ -174,6 +195,69 @@ def test_pose_source_pose():
         assert r.spin_until(lambda: node.mode is Mode.WAITING, 5.0)
 
 
+def test_trigger_input_runs_a_cycle_on_each_pose_with_low_latency():
+    with ros(38) as r:
+        node = make_node(r)
+        wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
+        diags = r.listen(DiagnosticArray, "/diagnostics")
+        robot = robot_after_tick(r, wheels)  # the watchdog's tick: no input yet
+        goal(r)
+        assert r.spin_until(lambda: node.mode is Mode.TRACKING and moving(wheels.last), 5.0)
+        poses, cycles, start = len(robot.pose_times), dict(node.cycles_by), time.monotonic()
+        r.spin_for(2.0)
+        sent = len(robot.pose_times) - poses
+        assert sent >= 30  # 40 at 20 Hz
+        assert sent - 3 <= node.cycles_by["input"] - cycles["input"] <= sent + 1  # one per pose
+        assert node.cycles_by["timer"] - cycles["timer"] <= 2  # the watchdog idles
+        values = diag_values(diags.last)
+        assert values["trigger"] == "input"
+        assert float(values["latency_p99_ms"]) < 1e3 * LATENCY_BOUND, values
+        poses_at = np.array(robot.pose_times)  # the probe's clock: pose published -> command received
+        commands = np.array([t for t in wheels.times if t >= start])
+        newest = poses_at[np.searchsorted(poses_at, commands, side="right") - 1]
+        assert np.median(commands - newest) < LATENCY_BOUND
+
+
+@pytest.mark.parametrize("domain, stop", [(39, "silent"), (40, "nan")])
+def test_trigger_input_watchdog_sends_the_safe_command_when_poses_stop(domain, stop):
+    with ros(domain) as r:
+        node = make_node(r)
+        robot = FakeRobot(r.probe, period=PERIOD)
+        wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
+        goal(r)
+        assert r.spin_until(lambda: moving(wheels.last), 5.0)
+        if stop == "silent":
+            robot.send_pose = False
+        else:
+            robot.nan_x = True  # dropped poses run no cycle
+        stopped, input_cycles = robot.last_pose, node.cycles_by["input"]
+        assert r.spin_until(lambda: not moving(wheels.last), 2.0)
+        first_zero, timer_cycles = wheels.times[-1], node.cycles_by["timer"]
+        assert first_zero - stopped <= 0.25 + 2 * PERIOD  # input_timeout + two periods
+        r.spin_for(0.5)
+        zeros = wheels.since(first_zero)
+        assert len(zeros) >= 8 and not any(moving(m) for m in zeros)  # ~10 at rate_hz
+        assert node.cycles_by["timer"] - timer_cycles >= 8
+        assert node.cycles_by["input"] <= input_cycles + 1  # at most the pose in flight
+        assert node.mode is Mode.STALE_INPUT
+
+
+def test_trigger_timer_runs_every_cycle_from_the_timer():
+    with ros(41) as r:
+        node = make_node(r, trigger="timer")
+        wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
+        diags = r.listen(DiagnosticArray, "/diagnostics")
+        robot_after_tick(r, wheels)
+        goal(r)
+        assert r.spin_until(lambda: node.mode is Mode.TRACKING and moving(wheels.last), 5.0)
+        r.spin_for(1.0)
+        values = diag_values(diags.last)
+        assert values["trigger"] == "timer" and values["input_cycles"] == "0"
+        assert values["timer_cycles"] == values["cycles"] != "0"
+        # each pose waits for the next tick (~45 ms at this phase): why trigger input is the default
+        assert float(values["latency_p50_ms"]) > 1e3 * LATENCY_BOUND, values
+
+
 def test_goals_and_markers_in_another_frame_or_outside_the_limits_are_rejected():
     with ros(15) as r:
         node = make_node(r)
@@ -243,13 +327,14 @@ def test_static_obstacles_file_and_markers_topic(tmp_path):
     (["-p", "rate_hz:=10.0"], "controller.dt"),
     (["-p", "controller.u_lim:=[2.0, 1.5, 1.5, 1.5, 0.8, 0.8]"], "controller.u_lim"),
     (["-p", "controller.eta:=10"], "controller.eta"),
+    (["-p", "trigger:=clock"], "trigger: expected one of input, timer, got 'clock'"),
 ])
 def test_bad_parameter_at_start_exits_naming_it(args, name):
     env = {**os.environ, "ROS_DOMAIN_ID": "18", "PYTHONPATH": f"{ROOT}{os.pathsep}"
            f"{os.environ.get('PYTHONPATH', '')}"}
     proc = subprocess.run([sys.executable, "-m", "mirrax_control.nodes.setpoint_node", "--ros-args",
                            *args], check=False, capture_output=True, text=True, timeout=30, env=env)
-    assert proc.returncode != 0
+    assert proc.returncode == 2
     assert name in proc.stderr, proc.stderr
 
 

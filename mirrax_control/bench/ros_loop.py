@@ -5,8 +5,9 @@ private ROS_DOMAIN_ID, localhost discovery only. A probe node in this process pu
 obstacles (MarkerArray on `obstacles`, reliable transient local) and goals that alternate every
 GOAL_PERIOD s (so the robot keeps moving), and records for `duration` s at each control rate:
 
-- inside: setpoint_node's /diagnostics (latency = newest pose arrival -> command publish, and
-  timer lateness, p50 / p99 over its last 200 cycles; its cycle count, for missed periods);
+- inside: setpoint_node's /diagnostics (its trigger; latency = newest pose arrival -> command
+  publish, and cycle lateness, p50 / p99 over its last 200 cycles; its cycle counts, for missed
+  periods and the share run by the watchdog);
 - outside: arrival times of `wheel_velocity_controller/commands` (inter-arrival jitter; missed
   periods: the periods between the first and the last command minus the commands received;
   gaps of more than 1.5 periods: late commands) and of `odom` (command arrival - newest odom
@@ -57,8 +58,8 @@ GOAL_PERIOD = 8.0    # s
 STARTUP_TIMEOUT = 30.0  # s for the nodes to start and command
 FRAME = "odom"
 NODES = ("setpoint_node", "mock_driver_node")
-MOCK_RATE = 50.0  # Hz, driver_node's default, at both control rates (a faster mock costs the
-#                   setpoint_node's executor more than it gains it: 200 Hz missed periods at 100 Hz)
+# The mock driver runs at the rate under test: with setpoint_node's default `trigger: input`
+# each of its poses runs one cycle, so the pose is fresh and the mock sets the cycle's clock.
 
 
 def _env(domain: int) -> dict[str, str]:
@@ -72,7 +73,7 @@ def start_nodes(rate: float, domain: int, config: str | None, logs: Path) -> lis
     """setpoint_node at `rate` and mock_driver_node, each with its output in a log file."""
     params_file = ["--params-file", config] if config else []
     commands = (["-p", f"rate_hz:={rate:.1f}", "-p", f"controller.dt:={1.0 / rate!r}"],
-                ["-p", f"rate_hz:={MOCK_RATE:.1f}"])
+                ["-p", f"rate_hz:={rate:.1f}"])
     procs = []
     for name, args in zip(NODES, commands):
         with open(logs / f"{name}_{rate:g}hz.log", "w") as log:  # the child keeps its own fd
@@ -118,10 +119,12 @@ class Probe:
         self.commands: list[float] = []
         self.odom: list[float] = []
         self.diagnostics: list[tuple[float, dict[str, str]]] = []
-        self.node.create_subscription(Float64MultiArray, WHEEL_TOPIC,
-                                      lambda _: self.commands.append(time.monotonic()), reliable)
+        # odom first: the executor takes ready subscriptions in creation order, so an odom and
+        # the command it ran, ready at once, keep their order
         self.node.create_subscription(Odometry, "odom", lambda _: self.odom.append(time.monotonic()),
                                       qos_profile_sensor_data)
+        self.node.create_subscription(Float64MultiArray, WHEEL_TOPIC,
+                                      lambda _: self.commands.append(time.monotonic()), reliable)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, reliable)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -168,7 +171,8 @@ def summarize(probe: Probe, rate: float, duration: float) -> dict[str, Any]:
     newest = np.searchsorted(odom, commands, side="right") - 1
     latency = commands[newest >= 0] - odom[newest[newest >= 0]]
     inside: dict[str, Any] = {"diagnostics": len(diags),
-                              "modes": dict(Counter(d.get("mode", "?") for _, d in diags))}
+                              "modes": dict(Counter(d.get("mode", "?") for _, d in diags)),
+                              "trigger": diags[-1][1].get("trigger", "?") if diags else "?"}
     for name in ("latency", "lateness"):
         p50, p99 = _floats(diags, f"{name}_p50_ms"), _floats(diags, f"{name}_p99_ms")
         inside[f"{name}_p50_ms"] = float(np.median(p50)) if len(p50) else math.nan
@@ -180,6 +184,10 @@ def summarize(probe: Probe, rate: float, duration: float) -> dict[str, Any]:
     if len(cycles) >= 2:
         elapsed = diags[-1][0] - diags[0][0]
         inside["missed_periods"] = round(elapsed * rate - (cycles[-1] - cycles[0]))
+        by_timer = _floats(diags, "timer_cycles")
+        if len(by_timer) >= 2:
+            inside["timer_cycles"] = int(by_timer[-1] - by_timer[0])
+            inside["cycles"] = int(cycles[-1] - cycles[0])
     outside = {"commands": len(commands), "odom": len(odom),
                "interval": timing.summary(gaps),
                "jitter": timing.summary(np.abs(gaps - period)),
@@ -187,7 +195,7 @@ def summarize(probe: Probe, rate: float, duration: float) -> dict[str, Any]:
                if len(gaps) else 0,
                "gaps_over_1.5_periods": int(np.sum(gaps > 1.5 * period)),  # late, maybe not lost
                "latency": timing.summary(latency)}
-    return {"rate_hz": rate, "mock_rate_hz": MOCK_RATE, "duration_s": duration,
+    return {"rate_hz": rate, "mock_rate_hz": rate, "duration_s": duration,
             "loadavg_1min": os.getloadavg()[0], "inside": inside, "outside": outside}
 
 
@@ -256,11 +264,13 @@ def format_report(report: dict[str, Any]) -> str:
             lines.append(f"{rate} Hz: FAILED: {r['error']}")
             continue
         i, o = r["inside"], r["outside"]
-        lines.append(f"{rate} Hz for {r['duration_s']:.0f} s (mock driver {r['mock_rate_hz']:g} Hz, "
-                     + f"load average {r['loadavg_1min']:.2f}), modes in diagnostics {i['modes']}")
+        lines.append(f"{rate} Hz for {r['duration_s']:.0f} s (trigger {i['trigger']}, mock driver "
+                     + f"{r['mock_rate_hz']:g} Hz, load average {r['loadavg_1min']:.2f}), modes in "
+                     + f"diagnostics {i['modes']}")
         lines.append(f"  inside:  latency p50 {i['latency_p50_ms']:.2f} ms, p99 {i['latency_p99_ms']:.2f} ms"
                      + f" (worst 200-cycle window); lateness p50 {i['lateness_p50_ms']:.2f} ms, p99 "
-                     + f"{i['lateness_p99_ms']:.2f} ms; missed periods {i.get('missed_periods', 'n/a')}")
+                     + f"{i['lateness_p99_ms']:.2f} ms; missed periods {i.get('missed_periods', 'n/a')}"
+                     + f"; {i.get('timer_cycles', 'n/a')} of {i.get('cycles', 'n/a')} cycles by the timer")
         lines.append(f"  outside: latency {_stats(o['latency'])}; interval {_stats(o['interval'])}; "
                      + f"jitter {_stats(o['jitter'])}")
         lines.append(f"           missed periods {o['missed_periods']} ({o['commands']} commands, "

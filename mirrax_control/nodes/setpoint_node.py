@@ -1,7 +1,8 @@
 """setpoint_node: the set-point controller (one OSQP QP per cycle) between a pose, the leg joints
 and the actuator command topics of ros2_control's forward command controllers.
 
-Each cycle at rate_hz: q = [x, y, yaw (odom or pose), phi1, phi2 (joint_states)], q_goal from
+Each cycle (by default run by a pose's arrival, at most at rate_hz, with the rate_hz timer as a
+watchdog; `trigger`): q = [x, y, yaw (odom or pose), phi1, phi2 (joint_states)], q_goal from
 goal_pose and goal_legs, obstacles from markers and an optional file; u = Controller.step(...).
 Wheels get u[:4]; the legs get positions phi_cmd = phi_measured + dt * u[4:], the paper's
 experiment. The base is the measured angle, not the previous command: the command then never
@@ -70,6 +71,8 @@ from mirrax_control.params import ControllerParams
 WHEEL_TOPIC = "wheel_velocity_controller/commands"
 LEG_TOPIC = "leg_position_controller/commands"
 POSE_SOURCES = ("odom", "pose")
+TRIGGERS = ("input", "timer")
+WATCHDOG_PERIODS = 1.5  # trigger input: the timer runs a cycle when no pose ran one for this long
 WINDOW = 200    # cycles of latency and lateness statistics
 LEVEL = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -80,6 +83,9 @@ LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
 NODE_PARAMETERS: dict[str, tuple[Any, Spec]] = {
     "rate_hz": (20.0, Spec("control rate (Hz); controller.dt must equal 1 / rate_hz", 1.0, 200.0,
                            read_only=True)),
+    "trigger": ("input", Spec("what runs the control cycle", read_only=True,
+                              constraints="input (a pose, at most at rate_hz; the rate_hz timer as "
+                                          "a watchdog) | timer (the rate_hz timer)")),
     "input_timeout": (0.25, Spec("pose or joint_states older than this (s): safe command",
                                  0.01, 10.0)),
     "pose_source": ("odom", Spec("where the base pose comes from", read_only=True,
@@ -130,6 +136,7 @@ def validate(values: dict[str, Any]) -> tuple[RobotModel, ControllerParams, np.n
                           f"got {params.dt}")
     check_u_lim(params, values)
     cfg.choice(values, "pose_source", POSE_SOURCES)
+    cfg.choice(values, "trigger", TRIGGERS)
     names = values["joint_names"]
     if len(names) != 2 or len(set(names)) != 2 or not all(names):
         raise ConfigError(f"joint_names: expected 2 distinct names, got {names!r}")
@@ -182,13 +189,19 @@ class SetpointNode(Node):
         self._last_diag = self._last_markers = -math.inf
         self._diag_mode: Mode | None = None
         self.cycles = 0
+        self.cycles_by = {"input": 0, "timer": 0}  # what ran them (timer: the watchdog in input mode)
+        self._trigger = self._values["trigger"]
+        self._due: float | None = None  # trigger input: ideal time of the next cycle (None: the next pose)
+        self._last_input_cycle = -math.inf
 
         pose_type, on_pose = ((Odometry, self._on_odom) if self._values["pose_source"] == "odom"
                               else (PoseStamped, self._on_pose))
-        self._pose_sub = self.create_subscription(pose_type, self._values["pose_source"], on_pose,
-                                                  qos_profile_sensor_data)
+        # joint_states first: the executor takes ready subscriptions in creation order, so a
+        # pose-triggered cycle sees the legs that arrived with it
         self._joint_sub = self.create_subscription(JointState, "joint_states", self._on_joints,
                                                    qos_profile_sensor_data)
+        self._pose_sub = self.create_subscription(pose_type, self._values["pose_source"], on_pose,
+                                                  qos_profile_sensor_data)
         self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, LATCHED)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, RELIABLE)
         self.create_subscription(JointState, "goal_legs", self._on_goal_legs, RELIABLE)
@@ -199,9 +212,9 @@ class SetpointNode(Node):
         self._period = 1.0 / self._values["rate_hz"]
         self._timer = self.create_timer(self._period, self._on_timer)
         self.get_logger().info(
-            f"{self._values['rate_hz']:g} Hz, pose from {self._pose_sub.topic_name}, legs "
-            f"{self._names} from {self._joint_sub.topic_name}, world frame {self._frame}, "
-            f"{len(static)} static obstacles; waiting for a goal on goal_pose")
+            f"{self._values['rate_hz']:g} Hz (trigger {self._trigger}), pose from "
+            f"{self._pose_sub.topic_name}, legs {self._names} from {self._joint_sub.topic_name}, "
+            f"world frame {self._frame}, {len(static)} static obstacles; waiting for a goal on goal_pose")
 
     # -- parameters --------------------------------------------------------------------------
 
@@ -258,6 +271,8 @@ class SetpointNode(Node):
             self._report(topic + ":invalid", f"{topic}: dropped a message: {exc}")
             return
         self._pose_time = time.monotonic()
+        if self._trigger == "input":
+            self._on_input(self._pose_time)
 
     def _on_joints(self, msg: JointState) -> None:
         topic = self._joint_sub.topic_name
@@ -346,11 +361,33 @@ class SetpointNode(Node):
                          f"(has {', '.join(present) or 'none'})")
         return "; ".join(parts)
 
+    def _on_input(self, now: float) -> None:
+        """A valid pose arrived at `now`: run the cycle if one is due within half a period; the
+        next is due a period later, or a period after `now` when late (cycles stay half a period
+        apart). The first pose, or the first after a watchdog cycle, runs at once."""
+        due = self._due
+        if due is not None and now < due - 0.5 * self._period:
+            return
+        self._due = due + self._period if due is not None and now <= due else now + self._period
+        self._last_input_cycle = now
+        self._cycle(now, None if due is None else max(0.0, now - due), "input")
+
     def _on_timer(self) -> None:
-        until = self._timer.time_until_next_call()
-        if until is not None:
-            self._lateness.add(max(0.0, self._period - 1e-9 * until))
+        """Trigger timer: every tick runs the cycle; input: only as the watchdog, when no pose
+        ran one for WATCHDOG_PERIODS."""
         now = time.monotonic()
+        if self._trigger == "input":
+            if now - self._last_input_cycle < WATCHDOG_PERIODS * self._period:
+                return
+            self._due = None  # the next pose runs a cycle at once and restarts the schedule
+        until = self._timer.time_until_next_call()
+        self._cycle(now, None if until is None else max(0.0, self._period - 1e-9 * until), "timer")
+
+    def _cycle(self, now: float, lateness: float | None, source: str) -> None:
+        """One control cycle at `now`, run by `source` (input or timer) `lateness` s late."""
+        if lateness is not None:
+            self._lateness.add(lateness)
+        self.cycles_by[source] += 1
         self.obstacles.expire(now)
         obstacles = self.obstacles.array()
         timeout = self._values["input_timeout"]
@@ -443,7 +480,8 @@ class SetpointNode(Node):
         for name, window in (("latency", self._latency), ("lateness", self._lateness)):
             p50, p99 = window.percentiles_ms()
             values.update({f"{name}_p50_ms": p50, f"{name}_p99_ms": p99})
-        values["cycles"] = self.cycles
+        values.update(cycles=self.cycles, trigger=self._trigger, input_cycles=self.cycles_by["input"],
+                      timer_cycles=self.cycles_by["timer"])
         message = self.mode.value + (f": {self.detail}" if self.detail else "")
         status_msg = DiagnosticStatus(
             level=LEVEL[SEVERITY[self.mode]], name=f"{self.get_name()}: controller",
