@@ -162,15 +162,19 @@ def make_backend(name: str) -> OsqpBackend | DaqpBackend:
 def quiet_solver() -> Iterator[None]:
     """File descriptor 1 to /dev/null: OSQP 1.x prints "Polishing not needed" from C on every
     solve without an active constraint, whatever its verbose setting (osqp/osqp#785). Python's
-    sys.stdout is flushed first and works again afterwards; write progress to stderr meanwhile."""
+    sys.stdout is flushed first and works again afterwards; write progress to stderr meanwhile.
+    About ten system calls: cheap enough around every control step of a node."""
     sys.stdout.flush()
-    saved = os.dup(1)
+    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
     try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
+        os.dup2(null, 1)
         yield
     finally:
         sys.stdout.flush()
-        ctypes.CDLL(None).fflush(None)  # C stdio's buffer goes to /dev/null too
+        _LIBC.fflush(None)  # C stdio's buffer goes to /dev/null too
         os.dup2(saved, 1)
         os.close(saved)
+        os.close(null)
+
+
+_LIBC = ctypes.CDLL(None)

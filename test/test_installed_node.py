@@ -63,10 +63,12 @@ def test_installed_setpoint_node_starts_publishes_and_stops_safely(install):
 
             r.probe.create_timer(0.02, feed)
             goal = PoseStamped()
-            goal.header.frame_id = "odom"
-            goal.pose.position.x, goal.pose.orientation.w = 0.5, 1.0
+            goal.header.frame_id, goal.pose.orientation.w = "odom", 1.0
             goal_pub = r.probe.create_publisher(PoseStamped, "goal_pose", 10)
             assert r.spin_until(lambda: goal_pub.get_subscription_count() > 0, 10.0)
+            goal_pub.publish(goal)  # where it is: QPs without an active row (OSQP then prints)
+            r.spin_for(0.5)
+            goal.pose.position.x = 0.5
             goal_pub.publish(goal)
             assert r.spin_until(lambda: np.max(np.abs(wheels.last.data)) > 1e-3, 10.0)
             proc.send_signal(signal.SIGINT)
@@ -79,3 +81,4 @@ def test_installed_setpoint_node_starts_publishes_and_stops_safely(install):
             proc.kill()
         output = proc.communicate(timeout=10)[0]
     assert "waiting for a goal" in output, output
+    assert "Polishing" not in output, "OSQP's C prints reach the node's output"

@@ -67,6 +67,7 @@ from mirrax_control.nodes.conversions import (
 from mirrax_control.nodes.ros_params import Spec
 from mirrax_control.obstacles import ObstacleStore, clearance, load_obstacles_file
 from mirrax_control.params import ControllerParams
+from mirrax_control.solvers import quiet_solver
 
 WHEEL_TOPIC = "wheel_velocity_controller/commands"
 LEG_TOPIC = "leg_position_controller/commands"
@@ -397,7 +398,8 @@ class SetpointNode(Node):
         if mode is None:
             q = np.concatenate([self._pose, self._legs])
             q_goal = np.concatenate([self._goal_pose, self._goal_legs])
-            self.result = self.controller.step(q, q_goal, obstacles)
+            with quiet_solver():  # OSQP prints from C on some solves
+                self.result = self.controller.step(q, q_goal, obstacles)
             status = self.result.status
             balance_active = any(label.startswith("balance") for label in status.active)
             mode = self.logic.update(now, GoalError.of(q, q_goal), status.ok, self.result.q_dot,
