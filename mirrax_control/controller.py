@@ -40,7 +40,7 @@ class QP(NamedTuple):
     h: dict[str, np.ndarray]         # h(q) of each family's rows ('rate' rows: NaN)
 
 
-@dataclass(frozen=True)
+@dataclass(eq=False)  # not frozen: built every step, and a frozen init costs twice as much
 class StepStatus:
     ok: bool                       # False: u is the safe command
     reason: str                    # why not ok ('' when ok)
@@ -67,7 +67,7 @@ class StepStatus:
         return float(np.max(values)) if values is not None and len(values) else -math.inf
 
 
-@dataclass(frozen=True)
+@dataclass(eq=False)  # not frozen: built every step, and a frozen init costs twice as much
 class StepResult:
     u: np.ndarray        # (6,) the command
     q_dot: np.ndarray    # (5,) what it does, A^+ u
@@ -99,7 +99,8 @@ def check_array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> 
     if arr.shape != shape and (arr.ndim != len(shape) or any(
             s is not None and s != n for s, n in zip(shape, arr.shape))):
         raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
-    if not math.isfinite(float(arr.sum())) and not np.isfinite(arr).all():  # sum: the fast test
+    total = sum(arr.ravel().tolist()) if arr.size <= 16 else float(arr.sum())  # the fast test
+    if not math.isfinite(total) and not np.isfinite(arr).all():
         raise ValueError(f"{name}: non-finite value in {arr.tolist()}")
     return arr
 
@@ -110,6 +111,7 @@ class Controller:
         self.params = params
         self._families = build_families(model, params)
         self._backend = make_backend(params.backend)
+        self._u_lim = params.u_lim.tolist()
 
     @property
     def capacity(self) -> int:
@@ -155,7 +157,7 @@ class Controller:
             u = np.zeros(6)
         else:
             u = state.a @ v
-            ratio = float((np.abs(u) / self.params.u_lim).max())
+            ratio = max(abs(x) / lim for x, lim in zip(u.tolist(), self._u_lim))
             if self.params.enable_rate_limits and ratio > 1.0:  # within the tolerance of _check
                 v, u = v / ratio, u / ratio
         status = StepStatus(ok=not reason, reason=reason, solver_status=solution.status,
@@ -171,7 +173,7 @@ class Controller:
         holds) and the unit of the tolerances, 1 + max |G v|."""
         if not solution.solved:
             return f"solver: {solution.status}", _NONE, 1.0
-        if v.shape != (5,) or not math.isfinite(float(v.sum())):  # NaN or inf (or overflowing)
+        if v.shape != (5,) or not math.isfinite(sum(v.tolist())):  # NaN or inf (or overflowing)
             return "solver: non-finite solution", _NONE, 1.0
         gv = qp.g @ v
         slack = np.minimum(qp.upper - gv, gv - qp.lower)

@@ -72,7 +72,8 @@ class OsqpBackend:
     MIN_CAPACITY = 16
 
     def __init__(self) -> None:
-        self._fixed: dict[int, _FixedOsqp] = {}
+        self._fixed: dict[int, _FixedOsqp] = {}     # by capacity
+        self._by_rows: dict[int, _FixedOsqp] = {}   # by row count, the same objects
         self.capacity = 0  # of the last solve
 
     @classmethod
@@ -80,10 +81,13 @@ class OsqpBackend:
         return max(cls.MIN_CAPACITY, 1 << max(rows - 1, 0).bit_length())
 
     def _for_rows(self, m: int, p: np.ndarray) -> _FixedOsqp:
-        capacity = self.capacity_for(m)
-        fixed = self._fixed.get(capacity)
+        fixed = self._by_rows.get(m)
         if fixed is None:
-            fixed = self._fixed[capacity] = _FixedOsqp(capacity, p, SETTINGS)
+            capacity = self.capacity_for(m)
+            fixed = self._fixed.get(capacity)
+            if fixed is None:
+                fixed = self._fixed[capacity] = _FixedOsqp(capacity, p, SETTINGS)
+            self._by_rows[m] = fixed
         return fixed
 
     def solve(self, p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray,

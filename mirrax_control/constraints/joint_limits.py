@@ -27,5 +27,6 @@ class JointLimits:
         below = [lo - p for lo, p in zip(self._lower, phi)]  # phi_l - phi
         above = [up - p for up, p in zip(self._upper, phi)]  # phi_u - phi
         eta = self._eta
-        return Rows(B, np.array([eta * x for x in below]), np.array([eta * x for x in above]),
-                    np.array([max(-a, b) for a, b in zip(above, below)]), LABELS)
+        lower, upper, h = np.array(([eta * x for x in below], [eta * x for x in above],
+                                    [max(-a, b) for a, b in zip(above, below)]))
+        return Rows(B, lower, upper, h, LABELS)
