@@ -66,6 +66,7 @@
     u_lim_max: [1.6, 1.6, 1.6, 1.6, 1.6, 1.6]  # hardware bound on controller.u_lim (rad/s)
     diagnostics_period: 0.5                # s between /diagnostics (0: every cycle)
     markers_period: 0.2                    # s between ~/markers (0: every cycle)
+    stats_window: 200                      # cycles of the latency and lateness percentiles
 /**/mock_driver_node:
   ros__parameters:
     rate_hz: 50.0                          # integration and publishing rate (Hz)

@@ -73,7 +73,7 @@ def test_ros_loop_statistics():
     assert report["outside"]["missed_periods"] == 1
     assert report["outside"]["gaps_over_1.5_periods"] == 1
     assert report["inside"]["missed_periods"] == 1
-    assert report["inside"]["latency_p50_ms"] == 4.0 and report["inside"]["latency_p99_ms"] == 9.0
+    assert report["inside"]["latency_p50_ms"] == 5.0 and report["inside"]["latency_p99_ms"] == 7.0
     assert report["outside"]["latency"]["max_ms"] < 20.0
     assert report["inside"]["modes"] == {"tracking": 2}
     assert report["inside"]["trigger"] == "input"

@@ -6,8 +6,8 @@ obstacles (MarkerArray on `obstacles`, reliable transient local) and goals that 
 GOAL_PERIOD s (so the robot keeps moving), and records for `duration` s at each control rate:
 
 - inside: setpoint_node's /diagnostics (its trigger; latency = newest pose arrival -> command
-  publish, and cycle lateness, p50 / p99 over its last 200 cycles; its cycle counts, for missed
-  periods and the share run by the watchdog);
+  publish, and cycle lateness, p50 / p99 over the run: its stats_window is set to the run's
+  cycles; its cycle counts, for missed periods and the share run by the watchdog);
 - outside: arrival times of `wheel_velocity_controller/commands` (inter-arrival jitter; missed
   periods: the periods between the first and the last command minus the commands received;
   gaps of more than 1.5 periods: late commands) and of `odom` (command arrival - newest odom
@@ -69,10 +69,13 @@ def _env(domain: int) -> dict[str, str]:
             "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
 
 
-def start_nodes(rate: float, domain: int, config: str | None, logs: Path) -> list[subprocess.Popen]:
-    """setpoint_node at `rate` and mock_driver_node, each with its output in a log file."""
+def start_nodes(rate: float, domain: int, config: str | None, logs: Path,
+                duration: float) -> list[subprocess.Popen]:
+    """setpoint_node at `rate` (its percentiles over `duration`) and mock_driver_node, each with
+    its output in a log file."""
     params_file = ["--params-file", config] if config else []
-    commands = (["-p", f"rate_hz:={rate:.1f}", "-p", f"controller.dt:={1.0 / rate!r}"],
+    commands = (["-p", f"rate_hz:={rate:.1f}", "-p", f"controller.dt:={1.0 / rate!r}",
+                 "-p", f"stats_window:={max(10, round(duration * rate))}"],
                 ["-p", f"rate_hz:={rate:.1f}"])
     procs = []
     for name, args in zip(NODES, commands):
@@ -173,10 +176,10 @@ def summarize(probe: Probe, rate: float, duration: float) -> dict[str, Any]:
     inside: dict[str, Any] = {"diagnostics": len(diags),
                               "modes": dict(Counter(d.get("mode", "?") for _, d in diags)),
                               "trigger": diags[-1][1].get("trigger", "?") if diags else "?"}
+    last = diags[-1][1] if diags else {}  # its window is the run: stats_window = duration x rate
     for name in ("latency", "lateness"):
-        p50, p99 = _floats(diags, f"{name}_p50_ms"), _floats(diags, f"{name}_p99_ms")
-        inside[f"{name}_p50_ms"] = float(np.median(p50)) if len(p50) else math.nan
-        inside[f"{name}_p99_ms"] = float(np.max(p99)) if len(p99) else math.nan  # worst window
+        for stat in ("p50", "p99"):
+            inside[f"{name}_{stat}_ms"] = float(last.get(f"{name}_{stat}_ms", "nan"))
     step = _floats(diags, "step_time_ms")
     inside["step_time_ms"] = {"median_ms": float(np.median(step)), "max_ms": float(step.max())} \
         if len(step) else {}
@@ -206,7 +209,7 @@ def run_rate(rate: float, duration: float, domain: int, config: str | None, logs
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     executor = SingleThreadedExecutor(context=context)
-    procs = start_nodes(rate, domain, config, logs)
+    procs = start_nodes(rate, domain, config, logs, duration)
     try:
         probe = Probe(context, obstacles)
         executor.add_node(probe.node)
@@ -268,7 +271,7 @@ def format_report(report: dict[str, Any]) -> str:
                      + f"{r['mock_rate_hz']:g} Hz, load average {r['loadavg_1min']:.2f}), modes in "
                      + f"diagnostics {i['modes']}")
         lines.append(f"  inside:  latency p50 {i['latency_p50_ms']:.2f} ms, p99 {i['latency_p99_ms']:.2f} ms"
-                     + f" (worst 200-cycle window); lateness p50 {i['lateness_p50_ms']:.2f} ms, p99 "
+                     + f" (over the run); lateness p50 {i['lateness_p50_ms']:.2f} ms, p99 "
                      + f"{i['lateness_p99_ms']:.2f} ms; missed periods {i.get('missed_periods', 'n/a')}"
                      + f"; {i.get('timer_cycles', 'n/a')} of {i.get('cycles', 'n/a')} cycles by the timer")
         lines.append(f"  outside: latency {_stats(o['latency'])}; interval {_stats(o['interval'])}; "

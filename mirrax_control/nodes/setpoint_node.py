@@ -74,7 +74,6 @@ LEG_TOPIC = "leg_position_controller/commands"
 POSE_SOURCES = ("odom", "pose")
 TRIGGERS = ("input", "timer")
 WATCHDOG_PERIODS = 1.5  # trigger input: the timer runs a cycle when no pose ran one for this long
-WINDOW = 200    # cycles of latency and lateness statistics
 LEVEL = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR}
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -109,14 +108,16 @@ NODE_PARAMETERS: dict[str, tuple[Any, Spec]] = {
     "diagnostics_period": (0.5, Spec("s between /diagnostics (0: every cycle); a mode change "
                                      "publishes at once", 0.0, 60.0)),
     "markers_period": (0.2, Spec("s between ~/markers (0: every cycle)", 0.0, 60.0)),
+    "stats_window": (200, Spec("cycles of the latency and lateness percentiles on /diagnostics",
+                               10, 1_000_000, read_only=True, integer=True)),
 }
 
 
 class Window:
-    """The last WINDOW samples, for p50 / p99."""
+    """The last `size` samples, for p50 / p99."""
 
-    def __init__(self) -> None:
-        self._values: deque[float] = deque(maxlen=WINDOW)
+    def __init__(self, size: int) -> None:
+        self._values: deque[float] = deque(maxlen=size)
 
     def add(self, value: float) -> None:
         self._values.append(value)
@@ -185,7 +186,7 @@ class SetpointNode(Node):
         self.mode = Mode.STALE_INPUT
         self.detail = "no input yet"
         self.result: StepResult | None = None
-        self._latency, self._lateness = Window(), Window()
+        self._latency, self._lateness = (Window(self._values["stats_window"]) for _ in range(2))
         self._throttle = Throttle()
         self._last_diag = self._last_markers = -math.inf
         self._diag_mode: Mode | None = None
