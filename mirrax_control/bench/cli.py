@@ -78,7 +78,7 @@ def benchmark(model: RobotModel, params: ControllerParams, counts: Sequence[int]
                     steps.ControllerStep("step_daqp", Controller(model, params.replace(backend="daqp")))]
         if n <= NAIVE_MAX_OBSTACLES:
             variants.append(steps.Naive(osqp_controller, max(samples // 5, 20)))
-        seconds, by_variant = steps.run_interleaved(variants, problems[n])
+        seconds, by_variant = steps.run_interleaved(variants, problems[n], seed)
         for name, values in seconds.items():
             results.setdefault(name, {})[str(n)] = timing.summary(values)
         report["fields"][str(n)], report["daqp_max_abs_diff"][str(n)] = field_report(by_variant)

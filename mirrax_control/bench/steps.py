@@ -135,18 +135,20 @@ class Naive:
 Variant = ControllerStep | RawOsqp | Naive
 
 
-def run_interleaved(variants: Sequence[Variant], problems: Sequence[Problem]
+def run_interleaved(variants: Sequence[Variant], problems: Sequence[Problem], seed: int = 0
                     ) -> tuple[dict[str, list[float]], dict[str, list[Sample]]]:
-    """Every variant on every problem, problem by problem, the order rotated each time (so slow
-    drift of the machine and cache effects of the order cancel). Durations by timing name and
-    the samples by variant name."""
+    """Every variant on every problem, problem by problem, in a seeded random order each time:
+    slow drift of the machine cancels, and each variant follows each other equally often (a
+    rotation would keep one successor per variant, whose caches it inherits). Durations by
+    timing name and the samples by variant name."""
     for variant in variants:
         variant.prepare(problems)
     seconds: dict[str, list[float]] = {}
     samples: dict[str, list[Sample]] = {v.name: [] for v in variants}
-    k = len(variants)
+    rng = np.random.default_rng(seed)
     for i in range(len(problems)):
-        for variant in [*variants[i % k:], *variants[:i % k]]:
+        for k in rng.permutation(len(variants)):
+            variant = variants[k]
             if i >= getattr(variant, "limit", len(problems)):
                 continue
             sample = variant.run(i)
