@@ -7,7 +7,6 @@ driver_node:
     baudrate: 1000000                # servos ship at 57600: set them to 1M (register 8 = 3) first
     ids: [1, 2, 3, 4, 5, 6]
     direction_sign: [1, 1, 1, 1, 1, 1]       # +1/-1: joint positive = servo CCW (+1) or CW (-1)
-    gear_ratio: [3.0, 3.0, 3.0, 3.0, 3.0, 3.0]  # motor turns per output turn
     position_offset: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # joint angle (rad) at servo position 0
     rate_hz: 50.0
     command_timeout: 0.2             # s: older commands stop the wheels, legs hold
@@ -17,7 +16,7 @@ driver_node:
     publish_odom: true
     odom_frame: odom
     base_frame: base_link
-    robot_config: ""                 # "" = packaged config/mirrax.yaml (kinematics for odom)
+    robot_config: ""                 # "" = packaged config/mirrax.yaml: robot.gear_ratio, odom kinematics
     wheel_velocity_limit: 1.6        # rad/s at the wheel (46 rpm at the motor / 3)
     leg_velocity: 0.5                # rad/s, the legs' Profile Velocity
     leg_position_min: [-0.1, -3.2]   # rad, phi1 and phi2

@@ -28,8 +28,10 @@ from mirrax_control.model import load_model
 DOMAIN = 62
 SIGNS = [1, -1, 1, -1, 1, -1]
 OFFSETS = [0.0, 0.0, 0.0, 0.0, 0.5, -0.5]
-SCALES = [JointScale(s, 3.0, o) for s, o in zip(SIGNS, OFFSETS, strict=True)]
+GEARS = [2.5, 2.5, 2.5, 2.5, 3.0, 4.0]  # robot.gear_ratio of the rig's robot_config (not the default 3)
+SCALES = [JointScale(s, g, o) for s, g, o in zip(SIGNS, GEARS, OFFSETS, strict=True)]
 WHEEL_IDS, LEG_IDS = [1, 2, 3, 4], [5, 6]
+CONFIG = Path(__file__).resolve().parents[1] / "config" / "mirrax.yaml"
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 
@@ -105,10 +107,14 @@ class Probe:
 @pytest.fixture(scope="module")
 def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Emulator, DriverProcess, Probe]]:
     tmp = tmp_path_factory.mktemp("driver")
+    robot = tmp / "robot.yaml"  # the packaged file with other gear ratios: the driver's only source
+    robot.write_text(CONFIG.read_text().replace("gear_ratio: [3.0, 3.0, 3.0, 3.0, 3.0, 3.0]",
+                                                f"gear_ratio: {GEARS}"))
+    assert f"gear_ratio: {GEARS}" in robot.read_text()
     with emulated_bus(tmp) as emulator:
         # in-process emulator thread: allow for GIL hand-over delays in the status timeout
         driver = DriverProcess(emulator.port, tmp / "driver.log", DOMAIN, direction_sign=SIGNS,
-                               position_offset=OFFSETS, timeout_margin_ms=20.0)
+                               position_offset=OFFSETS, timeout_margin_ms=20.0, robot_config=robot)
         probe = Probe()
         try:
             if not probe.wait(lambda: probe.joint_count > 2 and probe.diag, 15.0):

@@ -64,7 +64,6 @@ PARAMETERS: dict[str, tuple[Any, str, dict[str, Any]]] = {
     "baudrate": (1000000, f"bus baud rate, one of {BAUDRATES}", {}),
     "ids": ([1, 2, 3, 4, 5, 6], "servo IDs in the order wheel1..wheel4, phi1, phi2", {}),
     "direction_sign": ([1, 1, 1, 1, 1, 1], "+1/-1 per servo: joint direction vs servo CCW", {}),
-    "gear_ratio": ([3.0] * 6, "motor turns per output turn, per servo", {}),
     "position_offset": ([0.0] * 6, "joint angle (rad) at servo position 0, per servo", {}),
     "rate_hz": (50.0, "control cycle rate (Hz)", {"floating_point_range": _float_range(1.0, 500.0)}),
     "command_timeout": (0.2, "commands older than this (s): wheels stop, legs hold",
@@ -75,7 +74,8 @@ PARAMETERS: dict[str, tuple[Any, str, dict[str, Any]]] = {
     "publish_odom": (True, "integrate and publish wheel odometry on odom", {}),
     "odom_frame": ("odom", "frame of the odometry pose", {}),
     "base_frame": ("base_link", "child frame of the odometry", {}),
-    "robot_config": ("", "robot parameter file for the kinematics ('' = packaged config/mirrax.yaml)", {}),
+    "robot_config": ("", ("robot parameter file: robot.gear_ratio per servo and the kinematics of "
+                          "odom ('' = packaged config/mirrax.yaml)"), {}),
     "wheel_velocity_limit": (1.6, "wheel rate limit (rad/s at the wheel); also the servo Velocity Limit",
                              {"floating_point_range": _float_range(0.01, 10.0)}),
     "leg_velocity": (0.5, "leg joint speed (rad/s), written as the legs' Profile Velocity",
@@ -106,12 +106,13 @@ class DriverNode(Node):
                 description=text, read_only=name not in RUNTIME_PARAMETERS, **extra))
         p = {name: self.get_parameter(name).value for name in PARAMETERS}
         self.p = p
-        self.chain = ServoChain(self._chain_config(p), self._log)
+        model = load_model(p["robot_config"] or None)  # the one source of the gear ratios
+        self.chain = ServoChain(self._chain_config(p, model.gear_ratio.tolist()), self._log)
         self.chain.torque_enabled = p["torque_enabled"]
         self.chain.hardware_error_action = p["on_hardware_error"]
         self.command_timeout = p["command_timeout"]
         self.period = 1.0 / p["rate_hz"]
-        self.odometry = WheelOdometry(load_model(p["robot_config"] or None)) if p["publish_odom"] else None
+        self.odometry = WheelOdometry(model) if p["publish_odom"] else None
         self._health_every = max(2, round(p["rate_hz"] / p["health_rate_hz"]))
         self._torque_request: bool | None = None
         self._wheel_cmd, self._wheel_time = np.zeros(4), -math.inf
@@ -135,7 +136,9 @@ class DriverNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
 
     # --- configuration ---------------------------------------------------------------------
-    def _chain_config(self, p: dict[str, Any]) -> ChainConfig:
+    def _chain_config(self, p: dict[str, Any], gears: list[float]) -> ChainConfig:
+        """The bus setup from the parameters; gears: motor turns per output turn (robot.gear_ratio,
+        validated > 0 by the model)."""
         def vector(name: str, length: int) -> list[float]:
             value = list(p[name])
             if len(value) != length or not all(math.isfinite(v) for v in value):
@@ -148,9 +151,6 @@ class DriverNode(Node):
         signs = vector("direction_sign", 6)
         if any(s not in (1, -1) for s in signs):
             raise ConfigError(f"parameter direction_sign: each entry must be 1 or -1, got {signs}")
-        gears = vector("gear_ratio", 6)
-        if any(g <= 0 for g in gears):
-            raise ConfigError(f"parameter gear_ratio: each entry must be > 0, got {gears}")
         if p["baudrate"] not in BAUDRATES:
             raise ConfigError(f"parameter baudrate: {p['baudrate']} is not one of {BAUDRATES}")
         if p["on_hardware_error"] not in HARDWARE_ERROR_ACTIONS:
