@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mirrax_control.constraints import ChainedLabels, build_families
+from mirrax_control.constraints import ChainedLabels, Rows, build_families
 from mirrax_control.kinematics import KinematicState, evaluate
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
@@ -112,6 +112,7 @@ class Controller:
         self._families = build_families(model, params)
         self._backend = make_backend(params.backend)
         self._u_lim = params.u_lim.tolist()
+        self._names = [family.name for family in self._families]
 
     @property
     def capacity(self) -> int:
@@ -128,14 +129,12 @@ class Controller:
         if len(obstacles) and obstacles[:, 2].min() < 0.0:
             raise ValueError(f"obstacles: negative radius in {obstacles[:, 2].tolist()}")
         state = evaluate(self.model, q)
-        parts = [family.rows(state, obstacles) for family in self._families]
+        rows = [family.rows(state, obstacles) for family in self._families] or [Rows.empty()]
+        g, lower, upper, h, labels = zip(*rows)
         p = _EYE + self.params.damping * (state.a.T @ state.a) if self.params.damping else _EYE
-        qp = QP(p=p, q=self.params.eta * configuration_error(q, q_goal),
-                g=np.concatenate([r.g for r in parts]),
-                lower=np.concatenate([r.lower for r in parts]),
-                upper=np.concatenate([r.upper for r in parts]),
-                labels=ChainedLabels([r.labels for r in parts]),
-                h={family.name: r.h for family, r in zip(self._families, parts)})
+        qp = QP(p=p, q=self.params.eta * configuration_error(q, q_goal), g=np.concatenate(g),
+                lower=np.concatenate(lower), upper=np.concatenate(upper), labels=ChainedLabels(labels),
+                h=dict(zip(self._names, h)))
         return state, qp
 
     def step(self, q: np.ndarray, q_goal: np.ndarray,
