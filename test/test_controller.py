@@ -381,3 +381,12 @@ def test_turns_the_short_way_across_pi() -> None:
     # Only the wrapped difference matters: the same command as turning from 0 to -0.2.
     same = Controller(MODEL, PARAMS).step(np.zeros(5), np.array([0.0, 0.0, -0.2, 0.0, 0.0]))
     np.testing.assert_allclose(r.u, same.u, atol=1e-7)
+
+
+def test_every_family_off_solves_the_unconstrained_qp() -> None:
+    params = PARAMS.replace(enable_rate_limits=False, enable_joint_limits=False,
+                            enable_collision=False, enable_balance=False)
+    q, goal = np.array([0.1, -0.2, 0.3, 0.4, -0.5]), np.array([1.0, 0.5, -0.3, 0.9, -1.0])
+    r = Controller(MODEL, params).step(q, goal)
+    assert r.status.ok and len(r.status.labels) == 0 and r.status.active == ()
+    np.testing.assert_allclose(r.q_dot, -params.eta * (q - goal), atol=1e-6)  # min |v + eta q~|^2
