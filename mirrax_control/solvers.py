@@ -36,7 +36,7 @@ def _csc_upper_index(n: int) -> tuple[np.ndarray, np.ndarray]:
     return rows[order], cols[order]
 
 
-_P_INDEX = _csc_upper_index(_N)
+P_INDEX = _csc_upper_index(_N)
 
 
 class Solution(NamedTuple):
@@ -47,7 +47,7 @@ class Solution(NamedTuple):
     solve_time: float   # the backend's own solve time (s)
 
 
-class _FixedOsqp:
+class FixedOsqp:
     """One OSQP object with `capacity` dense rows, its update buffers and its warm start."""
 
     def __init__(self, capacity: int, p: np.ndarray, settings: dict[str, Any]) -> None:
@@ -57,12 +57,20 @@ class _FixedOsqp:
         self.solver.setup(sp.triu(sp.csc_matrix(np.ones((_N, _N))), format="csc"), np.zeros(_N),
                           sp.csc_matrix(np.ones((capacity, _N))), np.full(capacity, -INF),
                           np.full(capacity, INF), **settings)
-        self.solver.update(Px=p[_P_INDEX])
         self.a = np.zeros((_N, capacity))  # A^T, so that ravel() is A in column-major order
         self.lower = np.full(capacity, -INF)
         self.upper = np.full(capacity, INF)
-        self.p = p if not p.flags.writeable else p.copy()  # a read-only P is not changed under us
         self.rows = 0  # rows of the last problem; those beyond are free (zero, infinite bounds)
+        self.p: np.ndarray | None = None
+        self.use_p(p)
+
+    def use_p(self, p: np.ndarray) -> None:
+        """P's values into OSQP when they differ from the last; a read-only P (the undamped
+        identity, the same object every step) is kept by reference and never compared."""
+        if self.p is not None and (p is self.p or np.array_equal(p, self.p)):
+            return
+        self.solver.update(Px=p[P_INDEX])
+        self.p = p if not p.flags.writeable else p.copy()
 
 
 class OsqpBackend:
@@ -72,22 +80,18 @@ class OsqpBackend:
     MIN_CAPACITY = 16
 
     def __init__(self) -> None:
-        self._fixed: dict[int, _FixedOsqp] = {}     # by capacity
-        self._by_rows: dict[int, _FixedOsqp] = {}   # by row count, the same objects
+        self._fixed: dict[int, FixedOsqp] = {}
         self.capacity = 0  # of the last solve
 
     @classmethod
     def capacity_for(cls, rows: int) -> int:
         return max(cls.MIN_CAPACITY, 1 << max(rows - 1, 0).bit_length())
 
-    def _for_rows(self, m: int, p: np.ndarray) -> _FixedOsqp:
-        fixed = self._by_rows.get(m)
+    def _for_rows(self, m: int, p: np.ndarray) -> FixedOsqp:
+        capacity = self.capacity_for(m)
+        fixed = self._fixed.get(capacity)
         if fixed is None:
-            capacity = self.capacity_for(m)
-            fixed = self._fixed.get(capacity)
-            if fixed is None:
-                fixed = self._fixed[capacity] = _FixedOsqp(capacity, p, SETTINGS)
-            self._by_rows[m] = fixed
+            fixed = self._fixed[capacity] = FixedOsqp(capacity, p, SETTINGS)
         return fixed
 
     def solve(self, p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray,
@@ -101,9 +105,7 @@ class OsqpBackend:
             fixed.a[:, m:fixed.rows] = 0.0
             fixed.lower[m:fixed.rows], fixed.upper[m:fixed.rows] = -INF, INF
         fixed.rows = m
-        if p is not fixed.p and not np.array_equal(p, fixed.p):
-            fixed.solver.update(Px=p[_P_INDEX])
-            fixed.p = p if not p.flags.writeable else p.copy()
+        fixed.use_p(p)
         fixed.solver.update(q=q, Ax=fixed.a.ravel(), l=fixed.lower, u=fixed.upper)
         result = fixed.solver.solve(raise_error=False)
         iterations, solve_time = int(result.info.iter), float(result.info.solve_time)
@@ -116,7 +118,7 @@ class OsqpBackend:
         return Solution(result.x, _solved(result), result.info.status, iterations, solve_time)
 
     @staticmethod
-    def _retry(fixed: _FixedOsqp, p: np.ndarray, q: np.ndarray, g: np.ndarray) -> Any:
+    def _retry(fixed: FixedOsqp, p: np.ndarray, q: np.ndarray, g: np.ndarray) -> Any:
         """Solve again cold with RETRY_SETTINGS; warm-start `fixed` from a solution."""
         m = len(g)
         solver = osqp.OSQP()

@@ -22,12 +22,10 @@ import scipy.sparse as sp
 
 from mirrax_control.bench.fields import Problem
 from mirrax_control.controller import QP, Controller
-from mirrax_control.solvers import INF, SETTINGS, OsqpBackend
+from mirrax_control.solvers import INF, P_INDEX, SETTINGS, FixedOsqp, OsqpBackend
 
 _N = 5
 WARMUP = 20  # untimed steps before timing
-P_INDEX = tuple(np.array(k) for k in zip(*[(i, j) for j in range(_N) for i in range(j + 1)]))
-"""(rows, cols) of a dense upper-triangular 5x5 P's entries in CSC order."""
 
 
 @dataclass(frozen=True)
@@ -85,15 +83,12 @@ class RawOsqp:
 
     def prepare(self, problems: Sequence[Problem]) -> None:
         qps = [self.controller.assemble(p.q, p.q_goal, p.obstacles)[1] for p in problems]
-        p_pattern = sp.csc_matrix((np.ones(len(P_INDEX[0])), P_INDEX), shape=(_N, _N))
         self._solvers: dict[int, osqp.OSQP] = {}
         self._data = []
         for qp in qps:
             capacity = OsqpBackend.capacity_for(len(qp.lower))
-            if capacity not in self._solvers:
-                solver = self._solvers[capacity] = osqp.OSQP()
-                solver.setup(p_pattern, np.zeros(_N), sp.csc_matrix(np.ones((capacity, _N))),
-                             np.full(capacity, -INF), np.full(capacity, INF), **SETTINGS)
+            if capacity not in self._solvers:  # the controller's pattern and settings
+                self._solvers[capacity] = FixedOsqp(capacity, qp.p, SETTINGS).solver
             self._data.append((self._solvers[capacity], qp.q, *padded(qp, capacity)))
 
     def run(self, i: int) -> Sample:

@@ -30,6 +30,16 @@ class Rows(NamedTuple):  # a tuple: built several times a step, at a third of a 
         return Rows(np.zeros((0, 5)), np.zeros(0), np.zeros(0), np.zeros(0), ())
 
 
+_MINUS_INF = np.full(64, -np.inf)
+_MINUS_INF.setflags(write=False)
+
+
+def minus_inf(n: int) -> np.ndarray:
+    """n times -inf, the lower bound of one-sided rows (read-only, shared by every step up to
+    64 rows)."""
+    return _MINUS_INF[:n] if n <= len(_MINUS_INF) else np.full(n, -np.inf)
+
+
 class PairLabels(Sequence[str]):
     """'{prefix}{i}-o{j}' of row k for the pairs (i[k], j[k]), each named when asked for: a step
     can have hundreds of rows, and its status names only the active ones."""
@@ -59,11 +69,7 @@ class ChainedLabels(Sequence[str]):
     def __getitem__(self, k: int) -> str:  # type: ignore[override]  # no slices
         if not -len(self) <= k < len(self):
             raise IndexError(k)
-        k %= len(self)
-        for part, end in zip(self._parts, self._ends):
-            if k < end:
-                return part[k - end + len(part)]
-        raise IndexError(k)
+        return self.pick([k % len(self)])[0]
 
     def pick(self, indices: Sequence[int]) -> tuple[str, ...]:
         """The labels of these rows (ascending), in one pass over the parts."""

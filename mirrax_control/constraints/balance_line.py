@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mirrax_control.constraints import Rows
+from mirrax_control.constraints import Rows, minus_inf
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
@@ -67,9 +67,6 @@ class SupportLine:
         reach = params.dt * float(np.max(params.u_lim[4:])) * model.wheel_distance
         self._band = (reach + reach.min()).tolist()
         self._labels = [f"balance:support_line:W{w + 1}" for w in range(4)]
-        self._lower = [np.full(k, -np.inf) for k in range(5)]  # by row count, shared
-        for lower in self._lower:
-            lower.setflags(write=False)
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         wheels, h, grad = _candidates(state, self._margin, self._band)
@@ -77,5 +74,5 @@ class SupportLine:
         # A candidate (not yet the support wheel) may have h > 0 while h_b <= 0: its row only
         # stops that h from growing, so that it never drives a balanced robot at rest.
         upper = [-eta * h[0], *(-eta * min(hi, 0.0) for hi in h[1:])]
-        return Rows(np.array([(0.0, 0.0, 0.0, gx, gy) for gx, gy in grad]), self._lower[len(h)],
+        return Rows(np.array([(0.0, 0.0, 0.0, gx, gy) for gx, gy in grad]), minus_inf(len(h)),
                     np.array(upper), np.array(h), tuple(self._labels[w] for w in wheels))

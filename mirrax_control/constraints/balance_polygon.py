@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mirrax_control.constraints import Rows
+from mirrax_control.constraints import Rows, minus_inf
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
@@ -68,4 +68,4 @@ class SupportPolygon:
         h, grad, labels = edge_margins(state, self._margin)
         g = np.zeros((len(h), 5))
         g[:, 3:5] = grad
-        return Rows(g, np.full(len(h), -np.inf), -self._eta * h, h, tuple(labels))
+        return Rows(g, minus_inf(len(h)), -self._eta * h, h, tuple(labels))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mirrax_control.constraints import PairLabels, Rows
+from mirrax_control.constraints import PairLabels, Rows, minus_inf
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
@@ -53,14 +53,5 @@ class CircleCollision:
         jac = state.circles_jac[ci]  # (k, 2, 5)
         g = dx.ravel()[pair][:, None] * jac[:, 0] + dy.ravel()[pair][:, None] * jac[:, 1]
         hij = h.ravel()[pair]
-        return Rows(g + g, _minus_inf(len(pair)), -self._eta * hij, hij,
+        return Rows(g + g, minus_inf(len(pair)), -self._eta * hij, hij,
                     PairLabels("collision:c", ci, pair % len(obstacles)))
-
-
-_MINUS_INF = np.full(64, -np.inf)
-_MINUS_INF.setflags(write=False)
-
-
-def _minus_inf(n: int) -> np.ndarray:
-    """n times -inf (read-only: shared by the steps, up to 64 rows)."""
-    return _MINUS_INF[:n] if n <= len(_MINUS_INF) else np.full(n, -np.inf)

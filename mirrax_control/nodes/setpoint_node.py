@@ -190,8 +190,8 @@ class SetpointNode(Node):
         self._throttle = Throttle()
         self._last_diag = self._last_markers = -math.inf
         self._diag_mode: Mode | None = None
-        self.cycles = 0
         self.cycles_by = {"input": 0, "timer": 0}  # what ran them (timer: the watchdog in input mode)
+        self._u_lim_max = np.asarray(self._values["u_lim_max"], dtype=float)  # read-only parameter
         self._trigger = self._values["trigger"]
         self._due: float | None = None  # trigger input: ideal time of the next cycle (None: the next pose)
         self._last_input_cycle = -math.inf
@@ -363,6 +363,11 @@ class SetpointNode(Node):
                          f"(has {', '.join(present) or 'none'})")
         return "; ".join(parts)
 
+    @property
+    def cycles(self) -> int:
+        """Control cycles run so far, by a pose or by the timer."""
+        return sum(self.cycles_by.values())
+
     def _on_input(self, now: float) -> None:
         """A valid pose arrived at `now`: run the cycle if one is due within half a period; the
         next is due a period later, or a period after `now` when late (cycles stay half a period
@@ -421,13 +426,12 @@ class SetpointNode(Node):
             self.leg_pub.publish(float_array_msg(self._legs + self._dt * u[4:]))
         if self._pose_time is not None:
             self._latency.add(time.monotonic() - self._pose_time)
-        self.cycles += 1
         self._publish_status(now, obstacles)
 
     def _within_hardware(self, u: np.ndarray) -> np.ndarray:
         """u scaled down uniformly (keeping it kinematically feasible) to u_lim_max; only binds
         when controller.enable_rate_limits is off."""
-        ratio = float(np.max(np.abs(u) / np.asarray(self._values["u_lim_max"])))
+        ratio = float(np.max(np.abs(u) / self._u_lim_max))
         return u / ratio if ratio > 1.0 else u
 
     def publish_safe(self) -> None:
