@@ -62,6 +62,7 @@
     # mirrax-sim --planner. Margins are on top of the controller's hard constraints.
     planning:
       clearance: 0.02                      # m added to every robot circle against the obstacles
+      port_clearance: 0.002                # m instead, where the robot comes within clearance of a port's tube (5 mm play at 150 mm)
       balance_margin: 0.005                # m: planned states have h_b <= -balance_margin
       margin_ramp: 0.3                     # m of robot motion over which both margins grow from 0 at start and goal
       resolution: 0.02                     # m: largest robot-point motion between two checked states
@@ -73,6 +74,7 @@
       waypoint_spacing: 0.25               # m: longest robot-point motion between two waypoints
       handover_xy: 0.1                     # m: a waypoint hands over within this (the paper's q_I)
       handover_angle: 0.2                  # rad: ... and within this in yaw and each leg
+      port_handover: 0.01                  # m in x, y and rad in yaw and each leg: the same for a port passage's waypoints
       stall_time: 8.0                      # s without progress towards a waypoint: replan
       max_replans: 3                       # then the direct set-point
       seed: 1                              # OMPL's random seed (once per process)

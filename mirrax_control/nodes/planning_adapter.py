@@ -41,11 +41,11 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 class PlanningAdapter:
     def __init__(self, node: Node, model: RobotModel, params: ControllerParams,
-                 settings: PlanningSettings, frame: str) -> None:
+                 settings: PlanningSettings, frame: str, ports: np.ndarray | None = None) -> None:
         self._node, self._frame = node, frame
         self.navigator = Navigator(settings)
         self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                                         initializer=worker.start, initargs=(model, params, settings))
+                                         initializer=worker.start, initargs=(model, params, settings, ports))
         self._job: Future | None = self._pool.submit(worker.ready)  # loads the worker now
         self._job_kind, self._request = "ready", None
         self._world: tuple[Any, Any] = (None, None)  # the obstacles the path was last checked on

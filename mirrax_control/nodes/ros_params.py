@@ -87,6 +87,8 @@ def _planning(description: str, low: float | None = None, high: float | None = N
 
 PLANNING_SPECS: dict[str, Spec] = {
     "planning.clearance": _planning("planner: margin added to every robot circle (m)", 0.0, 1.0),
+    "planning.port_clearance": _planning("planner: the margin instead where the robot comes within "
+                                         "clearance of a port's tube (m)", 0.0001, 0.1),
     "planning.balance_margin": _planning("planner: planned states have h_b <= -this (m)", 0.0, 0.5),
     "planning.margin_ramp": _planning("planner: robot motion over which the margins grow near a "
                                       "tight start or goal (m)", 0.0, 10.0),
@@ -104,6 +106,8 @@ PLANNING_SPECS: dict[str, Spec] = {
     "planning.handover_xy": _planning("planner: a waypoint hands over within this (m)", 0.001, 10.0),
     "planning.handover_angle": _planning("planner: ... and within this in yaw and each leg (rad)",
                                          0.001, 3.2),
+    "planning.port_handover": _planning("planner: the same for a port passage's waypoints (m, rad)",
+                                        0.001, 1.0),
     "planning.stall_time": _planning("planner: no progress to a waypoint for this long: replan (s)",
                                      0.1, 3600.0),
     "planning.max_replans": _planning("planner: replans of a goal before the direct set-point", 0, 1000,

@@ -109,7 +109,7 @@ class SetpointNode(Node):
         self._period = 1.0 / self._values["rate_hz"]
         self._schedule = CycleSchedule(self._period)
         self.planning = (None if self._values["planner"] == "none" else PlanningAdapter(
-            self, self.model, self.params, PlanningSettings.from_params(self._values), self._frame))
+            self, self.model, self.params, PlanningSettings.from_params(self._values), self._frame, self._ports))
 
         # joint_states first: the executor takes ready subscriptions in creation order, so a
         # pose-triggered cycle sees the legs that arrived with it

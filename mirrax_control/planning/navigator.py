@@ -2,7 +2,8 @@
 
 The plan's waypoints are set-points handed over as the paper hands over q_I: a waypoint is
 passed once the robot is within handover_xy (m) of it and within handover_angle (rad) in yaw and
-each leg; the last one is the goal itself, exact. The controller's constraints stay hard, so a
+each leg (a port passage's `precise` waypoints within port_handover in both); the last one is
+the goal itself, exact. The controller's constraints stay hard, so a
 poor plan slows the robot, never makes it unsafe. The navigator only decides; who runs the
 search (the simulator inline, the node on a worker thread) asks `request()` for the problem and
 hands the answer to `accept()`.
@@ -67,6 +68,7 @@ class Navigator:
         self.message = ""
         self.goal: np.ndarray | None = None
         self.waypoints = np.zeros((0, 5))
+        self.precise = np.zeros(0, dtype=bool)  # (k,): hand over within port_handover
         self.index = 0
         self.log = NavLog()
         self._goal_id = 0
@@ -79,7 +81,7 @@ class Navigator:
         self.goal = np.asarray(goal, dtype=float).copy()
         self._goal_id += 1
         self.state, self.message = NavState.PLANNING, ""
-        self.waypoints, self.index = np.zeros((0, 5)), 0
+        self.waypoints, self.index, self.precise = np.zeros((0, 5)), 0, np.zeros(0, dtype=bool)
         self._wanted = True
         self._since = now
 
@@ -89,7 +91,7 @@ class Navigator:
             return
         if self.log.replans >= self.settings.max_replans:
             self.state, self.message = NavState.NO_PLAN, f"{why}; replans exhausted: direct set-point"
-            self.waypoints, self.index = self.goal[None].copy(), 0
+            self.waypoints, self.index, self.precise = self.goal[None].copy(), 0, np.zeros(1, dtype=bool)
             return
         self.log.replans += 1
         self.state, self.message = NavState.REPLANNING, why
@@ -111,28 +113,29 @@ class Navigator:
         if plan.ok:
             self.state, self.message = NavState.TRACKING, ""
             self.waypoints, self.index = plan.waypoints, 0
+            self.precise = plan.precise if len(plan.precise) else np.zeros(len(plan.waypoints), dtype=bool)
         elif self.state is NavState.REPLANNING and len(self.waypoints) > 1:
             # nothing better from here: keep the old path (the next stall tries again, until
             # max_replans; then the direct set-point)
             self.state, self.message = NavState.TRACKING, f"replan failed ({plan.message}): old path kept"
         elif plan.status is PlanStatus.INVALID_GOAL:
             self.state, self.message = NavState.REFUSED, plan.message
-            self.waypoints, self.index = np.zeros((0, 5)), 0
+            self.waypoints, self.index, self.precise = np.zeros((0, 5)), 0, np.zeros(0, dtype=bool)
         else:  # no plan in time, or a start that breaks a constraint: the direct set-point
             self.state, self.message = NavState.NO_PLAN, plan.message
-            self.waypoints, self.index = request.goal[None].copy(), 0
+            self.waypoints, self.index, self.precise = request.goal[None].copy(), 0, np.zeros(1, dtype=bool)
 
     def setpoint(self, q: np.ndarray, now: float) -> np.ndarray | None:
         """The set-point for the controller at measured q; None: hold still (no goal, the first
         plan not there yet, or the goal refused)."""
         if not len(self.waypoints):
             return None
-        while self.index + 1 < len(self.waypoints) and self._within(q, self.waypoints[self.index]):
+        while self.index + 1 < len(self.waypoints) and self._within(q, self.index):
             self.index += 1
             self._best, self._since = math.inf, now
         target = self.waypoints[self.index]
         last = self.index + 1 == len(self.waypoints)
-        if self.state is NavState.TRACKING and not (last and self._within(q, target)):
+        if self.state is NavState.TRACKING and not (last and self._within(q, self.index)):
             self._watch_progress(q, target, now)
         return target
 
@@ -140,10 +143,14 @@ class Navigator:
         """The path still to go: q, then the waypoints from the current one (for validation)."""
         return np.vstack([q, self.waypoints[self.index:]])
 
-    def _within(self, q: np.ndarray, w: np.ndarray) -> bool:
-        d = q - w
+    def _within(self, q: np.ndarray, index: int) -> bool:
+        """q is within the handover tolerance of waypoint `index`."""
+        d = q - self.waypoints[index]
         angle = max(abs(wrap_angle(float(d[2]))), abs(float(d[3])), abs(float(d[4])))
-        return math.hypot(d[0], d[1]) <= self.settings.handover_xy and angle <= self.settings.handover_angle
+        s = self.settings
+        if index < len(self.precise) and self.precise[index]:
+            return math.hypot(d[0], d[1]) <= s.port_handover and angle <= s.port_handover
+        return math.hypot(d[0], d[1]) <= s.handover_xy and angle <= s.handover_angle
 
     def _watch_progress(self, q: np.ndarray, target: np.ndarray, now: float) -> None:
         d = q - target

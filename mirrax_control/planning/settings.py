@@ -16,6 +16,7 @@ ALGORITHMS = ("rrtconnect", "rrt", "prm")  # others need a projection or a vecto
 @dataclass(frozen=True)
 class PlanningSettings:
     clearance: float        # m added to every robot circle against the obstacles
+    port_clearance: float   # m instead, where the robot comes within `clearance` of a port's tube
     balance_margin: float   # m: a planned state has h_b <= -balance_margin
     margin_ramp: float      # m of robot motion over which both margins grow from 0 at start and goal
     resolution: float       # m: largest motion of any robot point between two checked states
@@ -27,6 +28,7 @@ class PlanningSettings:
     waypoint_spacing: float  # m: longest robot-point motion between two waypoints
     handover_xy: float      # m: a waypoint hands over within this (the paper's q_I: 0.1 m)
     handover_angle: float   # rad: ... and within this in yaw and each leg
+    port_handover: float    # m and rad: the same for the waypoints of a port passage
     stall_time: float       # s without progress towards a waypoint: replan
     max_replans: int        # then the direct set-point
     seed: int               # OMPL's RNG, set once per process

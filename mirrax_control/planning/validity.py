@@ -18,6 +18,13 @@ within resolution / 2 of a checked position. h_b is Lipschitz in phi (constant l
 two checked states it exceeds their mean by at most lip |dphi| / 2: the balance check bisects a
 motion until that bound certifies h_b <= 0 everywhere on it (_balanced).
 With resolution <= clearance, the segment clears every obstacle by at least half the clearance.
+
+Ports (planning/port_zones.py): the balance rows are the controller's relaxed ones, h - R(q)
+(constraints/port_support.py), and R also changes with the base pose, so the bisection's bound
+adds R's Lipschitz term along the motion (zero where no wheel can reach a port's support). Where
+the robot comes within `clearance` of a port's tube, whose play is below it, the clearance margin
+is `port_clearance` instead, and a motion that can get there is checked every `port_clearance`
+(the same half-margin argument).
 """
 from __future__ import annotations
 
@@ -34,6 +41,7 @@ from mirrax_control.geometry import features, features_many
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
+from mirrax_control.planning.port_zones import PortZones
 from mirrax_control.planning.settings import PlanningSettings
 
 _NO_OBSTACLES = np.zeros((0, 3))
@@ -84,8 +92,9 @@ def world_of(circles: np.ndarray, walls: np.ndarray | None = None) -> World:
 
 class ValidityChecker:
     def __init__(self, model: RobotModel, params: ControllerParams, settings: PlanningSettings,
-                 world: World) -> None:
+                 world: World, ports: np.ndarray | None = None) -> None:
         self.model, self.params, self.settings, self.world = model, params, settings, world
+        self.ports = PortZones(params, ports)
         kin = model.kinematic_map
         self._matrix = kin.matrix
         self._cuts = kin.cuts
@@ -120,17 +129,20 @@ class ValidityChecker:
         """The planning balance value (m) at q (5,), <= -balance_margin where valid: the largest
         h of the controller's balance rows (h_b of the configured model; with the support line
         also every wheel within one control step of becoming the support wheel), those of the
-        candidate wheels less the margin. The controller does not let a candidate's h grow, so
+        candidate wheels less the margin; every row relaxed by R(q) in a port. The controller does not let a candidate's h grow, so
         a state where one is > 0 can hold the legs at the kink: a plan keeps them <= 0, and
         h_b itself <= -balance_margin."""
-        h = self._balance_rows.rows(self._state(q), _NO_OBSTACLES).h
+        state = self._state(q)
+        h = self._balance_rows.rows(state, _NO_OBSTACLES).h - self.ports.relaxation(state)
         if self.params.balance_model != "support_line":
             return float(np.max(h))
         return math.inf if h[0] > 0.0 else max(float(h[0]), float(np.max(h)) - self.settings.balance_margin)
 
     def balance_value(self, q: np.ndarray) -> float:
-        """h_b of the configured balance model (constraints.balance_value): the hard constraint."""
-        return balance_value(self.model, self.params, self._state(q))
+        """h_b - R(q) of the configured balance model (constraints.balance_value, relaxed where a
+        port holds the robot): the hard constraint."""
+        state = self._state(q)
+        return balance_value(self.model, self.params, state) - self.ports.relaxation(state)
 
     def measured(self, q: np.ndarray) -> np.ndarray:
         """The robot's measured q as a planning state: legs within JOINT_SLACK past a joint limit
@@ -163,7 +175,7 @@ class ValidityChecker:
             return f"inside an obstacle (clearance {gap:.3f} m)"
         h_b = self.balance_value(q)
         if h_b > 0.0:
-            return f"unbalanced ({self.params.balance_model} h_b = {h_b:+.4f} m)"
+            return f"unbalanced ({self.params.balance_model} h_b - R = {h_b:+.4f} m)"
         return ""
 
     # --- motions -------------------------------------------------------------------------
@@ -190,7 +202,8 @@ class ValidityChecker:
     def motion_valid(self, a: np.ndarray, b: np.ndarray) -> bool:
         """The motion a -> b (both ends included) keeps every constraint: the clearance margin at
         every `resolution`, and balance by bisection (below)."""
-        q = self.interpolate(np.asarray(a, dtype=float), b, self.settings.resolution)
+        a = np.asarray(a, dtype=float)
+        q = self.interpolate(a, b, self._spacing(a, self.bound(a, b)))
         if not np.all(self.joints_ok(q[[0, -1]])):
             return False
         clearance = self.settings.clearance
@@ -202,11 +215,12 @@ class ValidityChecker:
     def _balanced(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Every checked state keeps its balance level (-margin, ramped near the anchors);
         between two checked states the value can exceed the mean of theirs by at most
-        lip |dphi| / 2, and a stretch is bisected until that bound stays below the larger of 0
+        (lip |dphi| + |dR/ds|) / 2 per unit of s, and a stretch is bisected until that bound stays below the larger of 0
         (h_b <= 0, the controller's hard constraint) and the levels at its ends (at most
         2^MAX_DEPTH)."""
         d = self.delta(a, b)
-        if not d[3] and not d[4]:  # legs fixed: the value is that of a
+        base = self.ports.relaxation_lipschitz(self._state(a), self.bound(a, b))  # R along the motion
+        if not d[3] and not d[4] and not base:  # legs fixed, R = 0: the value is that of a
             return self.balance(a) <= self._balance_level(a)
 
         def h(s: float) -> tuple[float, float] | None:  # None: the state at s breaks its level
@@ -214,7 +228,7 @@ class ValidityChecker:
             value, level = self.balance(q), self._balance_level(q)
             return (value, max(0.0, level)) if value <= level else None
 
-        span = self.lip * float(max(abs(d[3]), abs(d[4])))
+        span = self.lip * float(max(abs(d[3]), abs(d[4]))) + base
         h0, h1 = h(0.0), h(1.0)
         if h0 is None or h1 is None:
             return False
@@ -242,14 +256,18 @@ class ValidityChecker:
 
     @anchors.setter
     def anchors(self, states: list[np.ndarray]) -> None:
-        c, m = self.settings.clearance, self.settings.balance_margin
-        self._anchors = [(np.asarray(q, dtype=float), min(c, max(0.0, float(self.gaps(np.asarray(q)[None])[0]))),
-                          max(-m, self.balance(np.asarray(q, dtype=float)))) for q in states]
+        m = self.settings.balance_margin
+        self._anchors = []
+        for q in states:
+            q = np.asarray(q, dtype=float)
+            c = self.settings.port_clearance if self.at_port(q[None])[0] else self.settings.clearance
+            self._anchors.append((q, min(c, max(0.0, float(self.gaps(q[None])[0]))), max(-m, self.balance(q))))
 
     def _clearance_needed(self, q: np.ndarray) -> np.ndarray:
-        """The clearance margin at each row of q: `clearance`, less near a tight anchor."""
+        """The clearance margin at each row of q: `clearance` (`port_clearance` at a port), less
+        near a tight anchor."""
         c, ramp = self.settings.clearance, self.settings.margin_ramp
-        need = np.full(len(q), c)
+        need = np.where(self.at_port(q), self.settings.port_clearance, c)
         for anchor, gap, _ in self._anchors:
             if gap < c:
                 d = q - anchor
@@ -258,6 +276,24 @@ class ValidityChecker:
                      + self.leg_reach * np.abs(d[:, 3:5]).max(axis=1))
                 need = np.minimum(need, gap + c * b / ramp if ramp > 0.0 else gap)
         return need
+
+    def _circles_of(self, q: np.ndarray) -> np.ndarray:
+        """Robot circle centres of each row of q (N, 5): (N, n_c, 2)."""
+        return (features_many(q) @ self._matrix[self._circles].T).reshape(len(q), self._n_c, 2)
+
+    def at_port(self, q: np.ndarray, grow: float = 0.0) -> np.ndarray:
+        """Rows of q (N, 5) with a robot circle within clearance + grow of a port's tube."""
+        if not len(self.ports):
+            return np.zeros(len(q), dtype=bool)
+        gap = self.ports.tube_gap(self._circles_of(q), self.model.circle_radius)
+        return gap < self.settings.clearance + grow
+
+    def _spacing(self, a: np.ndarray, bound: float) -> float:
+        """The check spacing of a motion from a with robot-point bound `bound`: `resolution`, or
+        `port_clearance` if the motion can come to a port (module docstring)."""
+        if self.at_port(a[None], bound)[0]:
+            return min(self.settings.resolution, self.settings.port_clearance)
+        return self.settings.resolution
 
     def _balance_level(self, q: np.ndarray) -> float:
         """The largest planning balance value allowed at q (5,), in plain floats: -balance_margin,

@@ -19,12 +19,13 @@ NICENESS = 10  # added to the worker's nice value
 _planner: Planner | None = None  # this process's planner
 
 
-def start(model: RobotModel, params: ControllerParams, settings: PlanningSettings) -> None:
-    """The worker's initializer."""
+def start(model: RobotModel, params: ControllerParams, settings: PlanningSettings,
+          ports: np.ndarray | None = None) -> None:
+    """The worker's initializer (ports: the static ones of obstacles_file, world/ports.py)."""
     global _planner
     with contextlib.suppress(OSError):
         os.nice(NICENESS)
-    _planner = Planner(model, params, settings)
+    _planner = Planner(model, params, settings, ports)
 
 
 def plan(start_q: np.ndarray, goal: np.ndarray, circles: np.ndarray, walls: np.ndarray) -> Plan:

@@ -71,6 +71,6 @@ def simulate_planned(scenario: Scenario, model: RobotModel, params: ControllerPa
                      settings: PlanningSettings, options: SimOptions | None = None,
                      progress: Callable[[Progress], None] | None = None) -> SimResult:
     """simulate() with every set-point reached through a plan on the scenario's obstacles."""
-    world = world_of(scenario.obstacles, scenario.walls)
-    schedule = PlannedSchedule(scenario, Planner(model, params, settings), world)
+    world = world_of(scenario.obstacles, scenario.all_walls)
+    schedule = PlannedSchedule(scenario, Planner(model, params, settings, scenario.ports), world)
     return simulate(scenario, model, params, options or SimOptions(), progress, schedule)

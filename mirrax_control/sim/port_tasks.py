@@ -2,6 +2,7 @@
 poses, and a command that runs them and prints the table.
 
     python -m mirrax_control.sim.port_tasks --poses 20 --seed 0 [--kind ingress] [--no-port-support]
+                                            [--planner]
 
 The sequences are set-points in the port's frame (s along its axis, into the tube; l across),
 handed over by tolerance. They are scripted, not planned. Ingress from the U shape outside:
@@ -14,10 +15,13 @@ handed over by tolerance. They are scripted, not planned. Ingress from the U sha
 3. turn the base into line with the axis about the front joint (phi2 -> -90 deg), held;
 4. fold the rear leg and drive in, straight, to the goal.
 Egress is the reverse, from the straight line inside the tube to the U shape 1 m out.
+With --planner the same starts and final goals are given alone, and the planner finds the way
+(planning/port_passage.py, the search in the room): sim/planned.py.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 
@@ -25,6 +29,7 @@ import numpy as np
 
 from mirrax_control.model import RobotModel, load_model
 from mirrax_control.params import BALANCE_MODELS
+from mirrax_control.sim.planned import load_planning, simulate_planned
 from mirrax_control.sim.scenario import Scenario, Setpoint, load_setup
 from mirrax_control.sim.simulator import simulate
 from mirrax_control.sim.summary import summarize
@@ -106,18 +111,26 @@ def port_poses(count: int, seed: int) -> list[np.ndarray]:
                       WIDTHS[i % len(WIDTHS)], 1.5, 1.0]) for i in range(count)]
 
 
+def goal_only(scenario: Scenario) -> Scenario:
+    """The scenario with its final set-point alone, for the planner (sim/planned.py)."""
+    return dataclasses.replace(scenario, setpoints=scenario.setpoints[-1:], planner={})
+
+
 def run_suite(count: int, seed: int, models: tuple[str, ...], support: bool = True,
-              kinds: tuple[str, ...] = ("egress", "ingress")) -> list[dict]:
+              kinds: tuple[str, ...] = ("egress", "ingress"), planner: bool = False) -> list[dict]:
     model = load_model()
     rows = []
     for i, port in enumerate(port_poses(count, seed)):
         for make in (m for m in (egress, ingress) if m.__name__ in kinds):
             scenario = make(model, port, f"{make.__name__}-{i}")
+            scenario = goal_only(scenario) if planner else scenario
             for balance in models:
                 _, params = load_setup(scenario, {"balance_model": balance,
                                                   "enable_port_support": support})
                 with quiet_solver():
-                    s = summarize(simulate(scenario, model, params))
+                    result = (simulate_planned(scenario, model, params, load_planning(scenario)) if planner
+                              else simulate(scenario, model, params))
+                    s = summarize(result)
                 rows.append({"case": scenario.name, "width": float(port[3]), "model": balance, **s})
                 print(_row(rows[-1]), flush=True)
     return rows
@@ -129,7 +142,9 @@ def _row(r: dict) -> str:
             f"t={r['time_to_reach'] or float('nan'):6.1f} s  max_h(relaxed)={r['max_h_balance']:+.4f}  "
             f"max_h_outside={float('nan') if outside is None else outside:+.4f}  "
             f"min_clear={r['min_clearance']:+.4f}  failed={r['solver_failures']}  "
-            f"final_depth={r['final_port_depth'] or float('nan'):+.3f}  wholly_in={r['wholly_in_port']}")
+            f"final_depth={r['final_port_depth'] or float('nan'):+.3f}  wholly_in={r['wholly_in_port']}"
+            + (f"  planner={r['planner_state']} plan_time={r['plan_time']:.2f} s replans={r['replans']}"
+               if r.get("plan_time") is not None else ""))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,10 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--balance-model", choices=BALANCE_MODELS, help="only this model (default both)")
     p.add_argument("--kind", choices=("egress", "ingress"), help="only this sequence (default both)")
     p.add_argument("--no-port-support", action="store_true", help="switch the relaxation off")
+    p.add_argument("--planner", action="store_true", help="the final goal alone, reached through a plan")
     args = p.parse_args(argv)
     models = (args.balance_model,) if args.balance_model else BALANCE_MODELS
     kinds = (args.kind,) if args.kind else ("egress", "ingress")
-    rows = run_suite(args.poses, args.seed, models, not args.no_port_support, kinds)
+    rows = run_suite(args.poses, args.seed, models, not args.no_port_support, kinds, args.planner)
     if args.no_port_support:  # the expected outcome: refused, never inside unbalanced
         refused = [r for r in rows if not r["reached"] and not r["wholly_in_port"]
                    and r["max_h_balance"] <= AT_BOUND and r["solver_failures"] == 0]
