@@ -15,7 +15,7 @@ from mirrax_control.constraints.port_support import wheel_world
 from mirrax_control.kinematics import evaluate, rotation
 from mirrax_control.model import load_model
 from mirrax_control.params import load_params
-from mirrax_control.planning import load_settings
+from mirrax_control.planning import load_settings, port_passage
 from mirrax_control.planning.navigator import Navigator
 from mirrax_control.planning.planner import Plan, Planner, PlanStatus
 from mirrax_control.planning.validity import CircleWorld, world_of
@@ -140,6 +140,20 @@ def test_ingress_plan_folds_the_rear_leg_only_once_held(model: str) -> None:
     assert abs(math.remainder(w[first, 2] + w[first, 4] + HALF - PORT[2], 2 * math.pi)) < 1e-6
     assert w[first, 3] < math.radians(30.0)                    # ... along the axis, rear unfolded
     assert plan_.precise[first] and plan_.precise[-2] and not plan_.precise[0]
+
+
+def test_a_replan_from_the_passage_joins_it() -> None:
+    # the robot a few mm off the passage's state during the turn (a stall there): the new plan
+    # joins the passage at a later state and goes on along it (the rear leg folded in place, at
+    # the held pose), every waypoint precise
+    goal = on_axis(PORT, 0.75)
+    check = planner().checker(port_world())
+    check.anchors = [goal, goal]
+    states = port_passage.passage(check, goal)
+    here = states[4] + [0.002, -0.001, 0.003, 0.004, -0.003]
+    plan_ = planner().plan(here, goal, port_world())
+    assert plan_.status is PlanStatus.PLANNED and plan_.precise.all()
+    assert any(np.allclose(w, states[-2]) for w in plan_.waypoints)
 
 
 def test_egress_plan_is_the_passage_reversed() -> None:

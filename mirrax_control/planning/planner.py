@@ -72,7 +72,7 @@ class Planner:
                             f"{name} {np.round(q, 3).tolist()}: {why}")
         check.anchors = [start, goal]
         if check.motion_valid(start, goal):  # nothing in the way: the goal is the only waypoint
-            return self._finish(check, np.array([start, goal]), t0)
+            return self._finish(check, np.array([start, goal]), t0, check.at_port(np.array([start, start])))
         head, tail = self._passages(check, start, goal)
         if head is None or tail is None:
             return Plan(PlanStatus.NO_PLAN, np.zeros((0, 5)), time.perf_counter() - t0,
