@@ -154,6 +154,7 @@ def test_a_replan_from_the_passage_joins_it() -> None:
     plan_ = planner().plan(here, goal, port_world())
     assert plan_.status is PlanStatus.PLANNED and plan_.precise.all()
     assert any(np.allclose(w, states[-2]) for w in plan_.waypoints)
+    assert not any(np.allclose(w, s) for w in plan_.waypoints for s in states[:5])  # not back
 
 
 def test_egress_plan_is_the_passage_reversed() -> None:

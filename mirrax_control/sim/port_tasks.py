@@ -164,7 +164,9 @@ def main(argv: list[str] | None = None) -> int:
                    and r["max_h_balance"] <= AT_BOUND and r["solver_failures"] == 0]
         print(f"without port support: {len(refused)}/{len(rows)} runs refused (not reached, never "
               f"wholly in the port, h_b <= {AT_BOUND:g} at every sample, 0 failed steps); worst h_b "
-              f"{max(r['max_h_balance'] for r in rows):+.2e} m")
+              f"{max(r['max_h_balance'] for r in rows):+.2e} m"
+              + (f"; the planner refused {sum(str(r['planner_state']).startswith('invalid_goal') for r in rows)}"
+                 f"/{len(rows)} goals" if args.planner else ""))
         return 0 if len(refused) == len(rows) else 1
     ok = [r for r in rows if r["reached"] and r["solver_failures"] == 0 and r["max_h_balance"] <= 0.0
           and (r["max_h_balance_outside_ports"] or 0.0) <= 0.0 and r["min_clearance"] >= 0.0]
