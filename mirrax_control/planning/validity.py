@@ -129,9 +129,9 @@ class ValidityChecker:
         """The planning balance value (m) at q (5,), <= -balance_margin where valid: the largest
         h of the controller's balance rows (h_b of the configured model; with the support line
         also every wheel within one control step of becoming the support wheel), those of the
-        candidate wheels less the margin; every row relaxed by R(q) in a port. The controller does not let a candidate's h grow, so
-        a state where one is > 0 can hold the legs at the kink: a plan keeps them <= 0, and
-        h_b itself <= -balance_margin."""
+        candidate wheels less the margin; every row relaxed by R(q) in a port. The controller
+        does not let a candidate's h grow, so a state where one is > 0 can hold the legs at the
+        kink: a plan keeps them <= 0, and h_b itself <= -balance_margin."""
         state = self._state(q)
         h = self._balance_rows.rows(state, _NO_OBSTACLES).h - self.ports.relaxation(state)
         if self.params.balance_model != "support_line":
@@ -215,9 +215,9 @@ class ValidityChecker:
     def _balanced(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Every checked state keeps its balance level (-margin, ramped near the anchors);
         between two checked states the value can exceed the mean of theirs by at most
-        (lip |dphi| + |dR/ds|) / 2 per unit of s, and a stretch is bisected until that bound stays below the larger of 0
-        (h_b <= 0, the controller's hard constraint) and the levels at its ends (at most
-        2^MAX_DEPTH)."""
+        (lip |dphi| + |dR/ds|) / 2 per unit of s, and a stretch is bisected until that bound
+        stays below the larger of 0 (h_b - R <= 0, the controller's hard constraint) and the
+        levels at its ends (at most 2^MAX_DEPTH)."""
         d = self.delta(a, b)
         base = self.ports.relaxation_lipschitz(self._state(a), self.bound(a, b))  # R along the motion
         if not d[3] and not d[4] and not base:  # legs fixed, R = 0: the value is that of a
