@@ -123,6 +123,12 @@ def test_port_clearance_applies_at_the_tube_only() -> None:
 
     assert check.gaps(beside(0.005)[None])[0] == pytest.approx(0.005, abs=1e-9)
     assert not check.valid(beside(0.005)) and check.valid(beside(0.021))
+    # The port clearance is geometry: it holds with the relaxation off too. The front leg along
+    # the axis in the tube, the rear leg unfolded (phi1 = 0): balanced by the support line alone.
+    held = on_axis(PORT, -0.12 - 0.216, 0.0, 0.0, -HALF)
+    off = planner(support=False).checker(port_world())
+    assert off.balance_value(held) < 0.0 and off.gaps(held[None])[0] < SETTINGS.clearance
+    assert off.valid(held)
 
 
 @pytest.mark.parametrize("model", ["support_line", "support_polygon"])

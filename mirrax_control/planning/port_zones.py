@@ -24,7 +24,7 @@ import numpy as np
 from mirrax_control.constraints.port_support import PortSupport, wheel_world
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.params import ControllerParams
-from mirrax_control.world.ports import N_PORT, port_coordinates
+from mirrax_control.world.ports import port_coordinates
 
 SLOPE = 1.5 * math.sqrt(5.0)  # bound of |dH / dp| times ell (module docstring)
 
@@ -38,11 +38,13 @@ def _outside(s: np.ndarray, lat: np.ndarray, s_lo: np.ndarray, s_hi: np.ndarray,
 
 
 class PortZones:
-    """The planner's view of ports (k, 6); empty or switched off: no port rule applies."""
+    """The planner's view of ports (k, 6): their tubes always, their support only where the
+    relaxation is switched on (controller.enable_port_support)."""
 
     def __init__(self, params: ControllerParams, ports: np.ndarray | None = None) -> None:
         self.support = PortSupport(params, ports)
-        self.ports = self.support.ports if self.support.enabled else np.zeros((0, N_PORT))
+        self.ports = self.support.ports
+        self.relaxing = self.support.enabled and len(self.ports) > 0
         self.lip = self.support.r_max * SLOPE / self.support.ramp  # m of R per m, per pair
 
     def __len__(self) -> int:
@@ -61,12 +63,12 @@ class PortZones:
 
     def relaxation(self, state: KinematicState) -> float:
         """R(q) (m)."""
-        return self.support.relaxation(state)[0] if len(self.ports) else 0.0
+        return self.support.relaxation(state)[0] if self.relaxing else 0.0
 
     def relaxation_lipschitz(self, state: KinematicState, bound: float) -> float:
         """Bound of |dR / ds| along a motion from `state` whose robot points move at most `bound`
         (m) in total, s in [0, 1] (module docstring); 0 where no wheel can reach a support zone."""
-        if not len(self.ports):
+        if not self.relaxing:
             return 0.0
         p, sup = self.ports, self.support
         s, lat = port_coordinates(p, wheel_world(state)[0])
