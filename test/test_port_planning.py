@@ -163,6 +163,21 @@ def test_a_replan_from_the_passage_joins_it() -> None:
     assert not any(np.allclose(w, s) for w in plan_.waypoints for s in states[:5])  # not back
 
 
+def test_an_egress_replanned_part_way_out_leaves_by_the_passage() -> None:
+    # the same state during an egress (goal in the room): out along the passage to its stand-off,
+    # those waypoints precise, never back in to the folded pose
+    goal = on_axis(PORT, 0.75)
+    check = planner().checker(port_world())
+    check.anchors = [goal, goal]
+    states = port_passage.passage(check, goal)
+    here = states[4] + [0.002, -0.001, 0.003, 0.004, -0.003]
+    plan_ = planner().plan(here, port_tasks.waypoints(MODEL, PORT)["room"], port_world())
+    assert plan_.status is PlanStatus.PLANNED, plan_.message
+    out = [i for i, w in enumerate(plan_.waypoints) if np.allclose(w, states[0])]
+    assert out and plan_.precise[:out[0] + 1].all()
+    assert not any(np.allclose(w, s) for w in plan_.waypoints for s in states[5:])
+
+
 def test_egress_plan_is_the_passage_reversed() -> None:
     w = port_tasks.waypoints(MODEL, PORT)
     plan_ = planner().plan(on_axis(PORT, 0.75), w["room"], port_world())

@@ -24,7 +24,7 @@ from mirrax_control.controller import wrap_angle
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
 from mirrax_control.planning import ompl_setup
-from mirrax_control.planning.port_passage import passage, port_of
+from mirrax_control.planning.port_passage import passage, port_of, way_out
 from mirrax_control.planning.settings import PlanningSettings
 from mirrax_control.planning.validity import ValidityChecker, World
 
@@ -93,11 +93,15 @@ class Planner:
         """The path's fixed head (from the start) and tail (to the goal), (n, 5) each: a port's
         passage where the start or the goal is straight in a port (None: no valid passage), else
         the state alone. A start already on the goal's passage (a replan there) joins its
-        deepest state that a valid motion reaches."""
+        deepest state that a valid motion reaches; a start part-way out (an egress replanned)
+        the outermost one (port_passage.way_out)."""
         head, tail = start[None], goal[None]
         if port_of(check, start) is not None:
             out = passage(check, start)
             head = None if out is None else out[::-1]
+        elif port_of(check, goal) is None and check.at_port(start[None])[0]:
+            out = way_out(check, start)
+            head = start[None] if out is None else out
         if port_of(check, goal) is not None:
             tail = passage(check, goal)
             if tail is not None and head is not None and len(head) == 1:

@@ -76,6 +76,23 @@ def states(check: ValidityChecker, k: int, goal: np.ndarray, heading: float, phi
                      [*held[:3], half, -half], goal])
 
 
+def way_out(check: ValidityChecker, q: np.ndarray) -> np.ndarray | None:
+    """From q (5,) part-way along a passage (an egress replanned there, not straight in a tube):
+    q, then the passage's states from the outermost one a valid motion from q reaches, back to
+    its stand-off; None if none does."""
+    half = math.pi / 2.0
+    for k, port in enumerate(check.ports.ports):
+        inside = _pose(port, 0.0, port[4] / 2.0, 0.0, half, -half)  # base centre half-way in
+        for heading, phi1 in CANDIDATES:
+            path = states(check, k, inside, heading, phi1)[:-1]
+            for j in range(len(path)):
+                if check.motion_valid(q, path[j]):
+                    if check.path_valid(path[:j + 1]):
+                        return np.vstack([q, path[j::-1]])
+                    break
+    return None
+
+
 def passage(check: ValidityChecker, goal: np.ndarray) -> np.ndarray | None:
     """The valid passage (n, 5) from a stand-off to `goal`, None if goal is not straight in a
     port or no heading gives one."""
