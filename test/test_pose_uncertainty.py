@@ -12,6 +12,7 @@ from ros_helpers import ros
 from sensor_msgs.msg import JointState
 
 from mirrax_control.kinematics import evaluate
+from mirrax_control.model import load_model
 from mirrax_control.nodes.conversions import (
     InvalidField,
     covariance_values,
@@ -104,13 +105,22 @@ class CovariancePose:
         self.joints.publish(joints)
 
 
-def test_setpoint_node_margins_from_the_pose_covariance():
-    """A robot held at its goal (q_dot = 0: no curvature term): the collision margin is the noise
-    term alone, k sqrt(rho) sigma_max with rho = g / (2 - g) for white noise (g = eta_o T)."""
+def test_setpoint_node_margins_from_the_pose_covariance(tmp_path):
+    """A robot held at its goal (q_dot = 0: no curvature term), an obstacle 1 cm beyond the circle
+    of the largest sigma (so that its pair counts): the collision margin is the noise term alone,
+    k sqrt(rho) sigma_max with rho = g / (2 - g) for white noise (g = eta_o T)."""
     q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.3])
     cov = np.diag([0.02 ** 2, 0.01 ** 2, 0.01 ** 2])
+    state = evaluate(load_model(), q0)
+    sigmas = circle_sigmas(state, q_covariance(cov, 0.0))
+    worst = int(np.argmax(sigmas))
+    out = state.circles[worst] / np.linalg.norm(state.circles[worst])
+    x, y = state.circles[worst] + out * (load_model().circle_radius[worst] + 0.01 + 0.05)
+    scenario = tmp_path / "obstacle.yaml"
+    scenario.write_text(f"obstacles: [{{x: {x:.6f}, y: {y:.6f}, r: 0.05}}]\n")
     with ros(47) as r:
         node = r.add(SetpointNode(context=r.context, parameter_overrides=[
+            Parameter("obstacles_file", value=str(scenario)),
             Parameter("pose_source", value="pose_cov"), Parameter("uncertainty.correlation_time", value=0.0),
             Parameter("initial_goal_legs", value=[0.3, -0.3]), Parameter("diagnostics_period", value=0.0)]))
         base = node.params.collision_margin
@@ -121,7 +131,7 @@ def test_setpoint_node_margins_from_the_pose_covariance():
         r.probe.create_publisher(PoseStamped, "goal_pose", 10).publish(msg)
         assert r.spin_until(lambda: node.cycles > 20 and node.margins.collision > 0.0, 20.0)
         g = node.params.eta_collision * node.params.dt
-        sigma = circle_sigmas(evaluate(node.model, q0), q_covariance(cov, 0.0)).max()
+        sigma = sigmas[worst]
         expected = quantized(3.0 * math.sqrt(g / (2.0 - g)) * sigma)
         assert node.margins.collision == pytest.approx(expected)
         assert node.controller.params.collision_margin == pytest.approx(base + expected)

@@ -12,6 +12,7 @@ from mirrax_control.kinematics import evaluate
 from mirrax_control.nodes.mock_driver_node import true_rate
 from mirrax_control.uncertainty import (
     STILL,
+    Pairs,
     Rates,
     UncertaintyParams,
     balance_constants,
@@ -19,13 +20,15 @@ from mirrax_control.uncertainty import (
     circle_accelerations,
     circle_sigmas,
     collision_margin,
+    collision_terms,
     correlation,
     delay_ok,
     injected_gain,
+    locked_circle_velocities,
+    near_pairs,
     noise_gain,
     q_covariance,
-    slip_margin,
-    wheel_circle_speeds,
+    slip_margins,
 )
 
 UNC = UncertaintyParams(enable=True, confidence=3.0, sigma_xy=0.0, sigma_theta=0.0,
@@ -126,12 +129,13 @@ def test_balance_constants_hand_values_and_bound_the_real_h_b():
 
 def test_circle_accelerations_bound_the_motion_under_a_held_command():
     """The mock's kinematics (legs at the commanded rate, base by least squares of the wheels),
-    integrated finely for H = 0.2 s from random q under random held commands within u_lim:
-    every circle stays within a_i t^2 / 2 of its straight-line prediction, a_i from the largest
-    rates of the motion (the node takes the largest of its recent commands)."""
+    integrated finely for H = 0.3 s (a 0.25 s old pose and a period) from random q under random
+    held commands within u_lim: every circle stays within a_i t^2 / 2 of its straight-line
+    prediction, a_i at the start state from the largest rates of the motion (the node takes the
+    largest of its recent commands)."""
     rng = np.random.default_rng(3)
     u_lim = PARAMS.u_lim
-    horizon, n = 0.2, 200
+    horizon, n = 0.3, 150
     dt = horizon / n
     for _ in range(100):
         q = np.array([*rng.uniform(-1, 1, 2), rng.uniform(-np.pi, np.pi),
@@ -148,30 +152,49 @@ def test_circle_accelerations_bound_the_motion_under_a_held_command():
             x = x + dt * true_rate(MODEL, mid, u[:4], u[4:])
             rates = rates.max(Rates.of(true_rate(MODEL, x, u[:4], u[4:])))
             path.append((k * dt, evaluate(MODEL, x).circles))
-        bound = circle_accelerations(MODEL, rates)
+        bound = circle_accelerations(MODEL, rates, state)
         for t, circles in path:
             deviation = np.linalg.norm(circles - (p0 + rate0 * t), axis=1)
             assert np.all(deviation <= 0.5 * bound * t * t + 1e-9), (q, u, t)
 
 
+# B r at phi = 0 (the U shape), written from robot-model.md: wheel k at p_k = (x_joint, l_k), rolling
+# along e = (1, 0), axle along the leg (0, 1), rollers -45, +45, -45, +45 deg: row k =
+# [1, tan g_k, -p_ky + tan g_k p_kx] (omega_k r = (e + tan g a).(v + theta_dot S p_k)).
+U_ROWS = np.array([[1.0, -1.0, -0.4005 + 0.216], [1.0, 1.0, -0.1215 - 0.216],
+                   [1.0, -1.0, -0.1215 - 0.216], [1.0, 1.0, -0.4005 + 0.216]])
+
+
 def test_circle_accelerations_hand_values():
-    # yaw 0.5 rad/s, base 0.1 m/s, leg 2 at 0.8 rad/s, leg 1 still
-    a = circle_accelerations(MODEL, Rates(0.1, 0.5, (0.0, 0.8)))
+    # yaw 0.5 rad/s, base 0.1 m/s, leg 2 at 0.8 rad/s, leg 1 still, at phi = 0 (theta = 0)
+    state = evaluate(MODEL, np.zeros(5))
+    a = circle_accelerations(MODEL, Rates(0.1, 0.5, (0.0, 0.8)), state)
+    # rows of B' v_b: leg 2's wheels W3 (l 0.1215, |p| <= 0.216 + 0.1215) and W4 (0.4005):
+    # 0.8 (sqrt 2 (0.1 + 0.5 |p|) + l 0.5) / r; leg 1's rows 0
+    rows = [0.8 * (math.sqrt(2) * (0.1 + 0.5 * (0.216 + l)) + 0.5 * l) / 0.0615 for l in (0.1215, 0.4005)]
+    turn = math.hypot(*rows)
+    b_pinv = 0.0615 * np.linalg.pinv(U_ROWS)  # B^+ = r (B r)^+
     base = list(MODEL.circle_offset[MODEL.circle_leg < 0])
-    turn = 0.1 * (0.5 + 2.0 * 0.8)  # v (theta_dot + 2 (phi1_dot + phi2_dot))
-    assert a[base.index(0.2)] == pytest.approx(0.25 * 0.2 + turn)  # + theta_dot^2 |x_b|
+    # base circle at x_b = 0.2: J_base = [[1, 0, 0], [0, 1, 0.2]]; theta_dot v + theta_dot^2 0.2
+    gain = np.linalg.norm(np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.2]]) @ b_pinv, 2)
+    assert a[base.index(0.2)] == pytest.approx(0.05 + 0.25 * 0.2 + gain * turn, rel=1e-7)
+    # leg 2's outer circle at (0.216, 0.4005): + 2 theta_dot l phi_dot + l phi_dot^2, lever
+    # |anchor| + l
     outer2 = int(np.flatnonzero((MODEL.circle_leg == 1) & (MODEL.circle_offset == 0.4005))[0])
-    assert a[outer2] == pytest.approx(0.25 * 0.216 + 0.4005 * 1.3 ** 2 + turn)
-    outer1 = int(np.flatnonzero((MODEL.circle_leg == 0) & (MODEL.circle_offset == 0.4005))[0])
-    assert a[outer1] == pytest.approx(0.25 * 0.216 + 0.4005 * 0.5 ** 2 + turn)
-    assert np.all(circle_accelerations(MODEL, STILL) == 0.0)
+    gain = np.linalg.norm(np.array([[1.0, 0.0, -0.4005], [0.0, 1.0, 0.216]]) @ b_pinv, 2)
+    assert a[outer2] == pytest.approx(0.05 + 0.25 * (0.216 + 0.4005) + 2 * 0.5 * 0.4005 * 0.8
+                                      + 0.4005 * 0.64 + gain * turn, rel=1e-7)
+    # legs still: no turning of the base rate; still robot: nothing
+    still_legs = circle_accelerations(MODEL, Rates(0.1, 0.5, (0.0, 0.0)), state)
+    assert still_legs[base.index(0.2)] == pytest.approx(0.05 + 0.25 * 0.2)
+    assert np.all(circle_accelerations(MODEL, STILL, state) == 0.0)
 
 
 def test_margins_hand_values():
     state = evaluate(MODEL, np.zeros(5))
     params = PARAMS  # dt 0.05, eta_o 0.5, eta_b 1
     rates = Rates(0.1, 0.5, (0.0, 0.8))
-    accel = circle_accelerations(MODEL, rates)
+    accel = circle_accelerations(MODEL, rates, state)
     # no uncertainty, no age: the second-order term of one period
     assert collision_margin(MODEL, params, UNC, state, None, 0.0, rates) == pytest.approx(
         0.5 * float(accel.max()) * 0.05 ** 2)
@@ -198,9 +221,9 @@ def test_margins_hand_values():
     assert delay_ok(0.5, 0.15) and not delay_ok(1.0, 0.4)
 
 
-def test_slip_takes_away_the_wheels_base_motion():
-    """The mock's base under slip s moves at the commanded rate minus s B^+ omega: the circles'
-    speed of that difference is s times wheel_circle_speeds, exactly."""
+def test_slip_blends_in_the_motion_with_the_wheels_locked():
+    """The mock's q_dot under slip s is (1 - s) q_dot_commanded + s q_dot_locked, exactly: the
+    circles' velocities of the difference are s times locked_circle_velocities."""
     rng = np.random.default_rng(5)
     for _ in range(50):
         q = np.array([0.0, 0.0, rng.uniform(-3, 3), rng.uniform(0, 3.0), rng.uniform(-3.0, 0)])
@@ -209,14 +232,61 @@ def test_slip_takes_away_the_wheels_base_motion():
         s = 0.2
         slipped = true_rate(MODEL, q, (1.0 - s) * u[:4], u[4:])
         commanded = true_rate(MODEL, q, u[:4], u[4:])
-        drift = np.linalg.norm(state.circles_jac @ (slipped - commanded), axis=1)
-        np.testing.assert_allclose(drift, s * wheel_circle_speeds(state, u), atol=1e-12)
-    # pure translation at 0.05 m/s: every circle at 0.05 m/s from the wheels alone
+        np.testing.assert_allclose(state.circles_jac @ (slipped - (1.0 - s) * commanded),
+                                   s * locked_circle_velocities(state, u[4:]), atol=1e-12)
+    # pure translation: nothing with the wheels locked
     state = evaluate(MODEL, np.zeros(5))
-    u = state.a @ np.array([0.05, 0.0, 0.0, 0.0, 0.0])
-    np.testing.assert_allclose(wheel_circle_speeds(state, u), 0.05)
+    np.testing.assert_allclose(locked_circle_velocities(state, np.zeros(2)), 0.0)
+
+
+def test_slip_margins_hand_values():
+    """Both legs turning at w = 0.5 rad/s at phi = 0, wheels locked: B r v = -C r phi_dot =
+    (0.4005, 0.1215, 0.1215, 0.4005) w has the exact solution theta_dot = 0.279 / 0.153 w
+    (rows 1 - 3), x_dot = 0.261 (1 + 0.279 / 0.153) w (rows 1 + 2), y_dot = 0: the circle at the
+    base centre moves at (0.73694 w, 0)."""
+    state = evaluate(MODEL, np.zeros(5))
+    w = 0.5
+    centre = list(MODEL.circle_offset[MODEL.circle_leg < 0]).index(0.0)
+    vx = 0.261 * (1.0 + 0.279 / 0.153) * w
+    np.testing.assert_allclose(locked_circle_velocities(state, np.array([w, w]))[centre], [vx, 0.0],
+                               atol=1e-9)
+    np.testing.assert_allclose(np.linalg.solve(U_ROWS[:3], [0.4005 * w, 0.1215 * w, 0.1215 * w]),
+                               [vx, 0.0, 0.279 / 0.153 * w], atol=1e-9)  # the hand solution
     unc = UncertaintyParams(True, 3.0, 0.0, 0.0, 0.0, 0.0, 0.2)
-    rates = Rates(0.05, 0.0, (0.0, 0.0), 0.05)
-    # s w / ((1 - s) eta_o) = 0.2 * 0.05 / (0.8 * 0.5)
-    assert slip_margin(PARAMS, unc, rates) == pytest.approx(0.025)
-    assert collision_margin(MODEL, PARAMS, unc, state, None, 0.0, rates) == pytest.approx(0.025)
+    rates = Rates.of(np.array([0.0, 0.0, 0.0, w, w]), state)
+    # no world: s |v| / ((1 - s) eta_o) = 0.2 vx / (0.8 * 0.5) in any direction
+    free = slip_margins(PARAMS, unc, rates, None, len(MODEL.circle_leg))
+    assert free[centre, 0] == pytest.approx(0.2 * vx / 0.4)
+    # an obstacle ahead (+x) of the centre circle is pushed towards, one behind is not
+    ahead = np.array([[state.circles[centre, 0] + 0.3, 0.0, 0.1]])
+    behind = np.array([[state.circles[centre, 0] - 0.3, 0.0, 0.1]])
+    for obstacle, expected in ((ahead, 0.2 * vx / 0.4), (behind, 0.0)):
+        pairs = Pairs.of(MODEL, PARAMS, state, obstacle, None)
+        np.testing.assert_allclose(pairs.normals[centre, 0], [-np.sign(obstacle[0, 0]), 0.0], atol=1e-12)
+        assert pairs.gaps[centre, 0] == pytest.approx(0.3 - 0.07 - 0.1)
+        slip = slip_margins(PARAMS, unc, rates, pairs.normals, len(MODEL.circle_leg))
+        assert slip[centre, 0] == pytest.approx(expected, abs=1e-8)
+    # a wall along y at x = 0.5: the gap to its capsule (half thickness 0.01), the normal -x
+    wall = np.array([[0.5, -1.0, 0.5, 1.0, 0.01]])
+    pairs = Pairs.of(MODEL, PARAMS, state, None, wall)
+    assert pairs.gaps[centre, 0] == pytest.approx(0.5 - 0.07 - 0.01)
+    np.testing.assert_allclose(pairs.normals[centre, 0], [-1.0, 0.0], atol=1e-12)
+    # the still robot: no slip margin
+    assert np.all(slip_margins(PARAMS, unc, STILL, pairs.normals, len(MODEL.circle_leg)) == 0.0)
+
+
+def test_only_near_pairs_count():
+    """(1 - eta_o H) g < 2 m + E: eta_o 0.5, H 0.2, m 0.01, E 0.005 -> g < 0.025 / 0.9."""
+    required = np.array([[0.01, 0.01]])
+    near = near_pairs(required, np.array([0.005]), np.array([[0.0277, 0.0278]]), 0.5, 0.2)
+    assert near.tolist() == [[True, False]]
+    assert near_pairs(required, np.zeros(1), np.array([[5.0, 5.0]]), 0.5, 2.0).all()  # eta H >= 1
+    # a far obstacle leaves the margin 0; a near one gives its pair's m
+    state = evaluate(MODEL, np.zeros(5))
+    unc = UncertaintyParams(True, 3.0, 0.01, 0.0, 0.0, 0.0, 0.0)
+    far = Pairs.of(MODEL, PARAMS, state, np.array([[5.0, 0.0, 0.1]]), None)
+    assert collision_margin(MODEL, PARAMS, unc, state, None, 0.0, STILL, far) == 0.0
+    close = Pairs.of(MODEL, PARAMS, state, np.array([[0.0, -0.2, 0.1]]), None)
+    terms = collision_terms(MODEL, PARAMS, unc, state, None, 0.0, STILL, close)
+    assert terms.margin == pytest.approx(3.0 * math.sqrt(0.025 / 1.975) * 0.01)  # sigma_i = sigma_xy
+    assert terms.near[:, 0].any() and not terms.near[:, 0].all()

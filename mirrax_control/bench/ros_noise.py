@@ -12,8 +12,9 @@ pose with the covariance of its noise), uncertainty.enable, uncertainty.correlat
 (joint_noise_std 0).
 A probe node sends the set-points (the next once within the current one's tolerance) and
 measures, on every true pose the mock publishes (~/true_q, 50 Hz), the clearance to the
-obstacles and h_b with the configured d_b. Real time: about a minute a task; run it in the
-background.
+obstacles and h_b with the configured d_b; a task is reached when the true pose is within the one
+reached rule (sim/summary.is_reached) of the last set-point. Real time: about a minute a task;
+run it in the background.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -47,19 +49,21 @@ from mirrax_control.params import load_params
 from mirrax_control.sim import tasks
 from mirrax_control.sim.scenario import Scenario, load_scenario
 from mirrax_control.sim.simulator import Schedule, measure
+from mirrax_control.sim.summary import is_reached
 
 LEVELS = ((0.0, 0.0, 0.0), (0.005, 0.05, 0.10), (0.010, 0.10, 0.20))  # noise (m, rad), latency (s), slip
 TASK_DURATION = 30.0     # s per walls/clutter task (pressed against the obstacles after ~15 s)
-GAP_DURATION = 75.0      # s for the narrow gap (reached at ~40 s without noise)
+GAP_DURATION = 120.0     # s for the narrow gap (reached at ~40 s without noise, ~55-80 s at the top level)
 OFF_TASKS = 3            # walls/clutter tasks also run with the margins off
 STARTUP_TIMEOUT = 30.0   # s for both nodes to start, discover each other and load the obstacles
 NODES = ("setpoint_node", "mock_driver_node")
 STATUS = "setpoint_node: controller"
+MARGIN_KEYS = ("collision", "balance", "noise", "curvature", "slip")  # margin_<key>_m of /diagnostics
 
 
 def task_list(count: int, seed: int) -> list[Scenario]:
     gap = load_scenario(cfg.default_config_path().parent / "scenarios" / "narrow_gap.yaml")
-    return [gap, *tasks.suite(count, seed, TASK_DURATION)]
+    return [replace(gap, duration=GAP_DURATION), *tasks.suite(count, seed, TASK_DURATION)]
 
 
 def _env(domain: int) -> dict[str, str]:
@@ -98,7 +102,7 @@ class Probe(Node):
         self.sent: np.ndarray | None = None
         self.clearance, self.h_balance, self.samples = math.inf, -math.inf, 0
         self.contacts = 0
-        self.margin = {"collision": 0.0, "balance": 0.0}
+        self.margin = dict.fromkeys(MARGIN_KEYS, 0.0)
         self.trace: list[tuple[float, ...]] = []  # (t, clearance, h_b) of every true pose
         self.diagnostics: list[tuple[float, dict[str, str]]] = []
         self.create_subscription(Float64MultiArray, "/mock_driver_node/true_q", self._on_q, 100)
@@ -147,14 +151,10 @@ class Probe(Node):
         self.contacts += values.clearance < 0.0
         self.clearance = min(self.clearance, values.clearance)
         self.h_balance = max(self.h_balance, values.h_balance)
-        if self.reached_at is None and self._final_reached():
+        last = len(self.scenario.setpoints) - 1
+        if (self.reached_at is None and self.schedule.index == last
+                and is_reached(q, self.scenario.setpoints[last].q)):  # the one reached rule, true pose
             self.reached_at = t
-
-    def _final_reached(self) -> bool:
-        if self.schedule.index != len(self.scenario.setpoints) - 1 or self.status.get("mode") != "reached":
-            return False
-        goal = np.array([float(v) for v in self.status.get("goal", "").split()])
-        return len(goal) == 5 and bool(np.allclose(goal, self.sent, atol=1e-3))
 
 
 def run_task(scenario: Scenario, level: tuple[float, float, float], margins: bool, domain: int,
@@ -183,15 +183,14 @@ def run_task(scenario: Scenario, level: tuple[float, float, float], margins: boo
         end = probe.start + scenario.duration
         while time.monotonic() < end and probe.reached_at is None and all(p.poll() is None for p in procs):
             executor.spin_once(timeout_sec=0.05)
-        keys = ("mode", "margin_collision_m", "margin_balance_m", "pose_age_max_s", "min_clearance",
-                "active", "margin_resolves")
+        keys = ("mode", *(f"margin_{k}_m" for k in MARGIN_KEYS), "margin_near_pairs", "pose_age_max_s",
+                "min_clearance", "active", "margin_resolves")
         (logs / f"{name}_trace.json").write_text(json.dumps({
             "true": probe.trace, "diagnostics": [(t, {k: d.get(k) for k in keys}) for t, d in probe.diagnostics]}))
         return {"task": scenario.name, "noise": level[0], "latency": level[1], "slip": level[2],
                 "margins": margins, "reached_at": probe.reached_at, "min_clearance": probe.clearance,
                 "max_h_balance": probe.h_balance, "samples": probe.samples, "contacts": probe.contacts,
-                "max_margin_collision": probe.margin["collision"],
-                "max_margin_balance": probe.margin["balance"],
+                **{f"max_margin_{k}": v for k, v in probe.margin.items()},
                 "exited": [p.returncode for p in procs if p.poll() is not None]}
     finally:
         stop_nodes(procs)
@@ -227,7 +226,9 @@ def format_run(run: dict[str, Any]) -> str:
             f"slip {100 * run['slip']:3.0f} % margins {'on ' if run['margins'] else 'off'}: {reached}, "
             f"min clearance {run['min_clearance']:+.4f} m ({run['contacts']} of {run['samples']} "
             f"poses in contact), max h_b {run['max_h_balance']:+.4f} m, margins up to "
-            f"{1e3 * run['max_margin_collision']:.1f} / {1e3 * run['max_margin_balance']:.1f} mm")
+            f"{1e3 * run['max_margin_collision']:.1f} / {1e3 * run['max_margin_balance']:.1f} mm "
+            f"(noise {1e3 * run.get('max_margin_noise', 0.0):.1f}, curvature "
+            f"{1e3 * run.get('max_margin_curvature', 0.0):.1f}, slip {1e3 * run.get('max_margin_slip', 0.0):.1f})")
 
 
 def table(report: dict[str, Any]) -> str:

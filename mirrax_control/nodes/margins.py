@@ -21,10 +21,12 @@ from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
 from mirrax_control.uncertainty import (
     STILL,
+    CollisionTerms,
+    Pairs,
     Rates,
     UncertaintyParams,
     balance_margin,
-    collision_margin,
+    collision_terms,
     delay_ok,
 )
 
@@ -66,6 +68,7 @@ class Margins:
         self.collision = self.balance = 0.0       # in use, on top of the configured margins
         self.delay_ok = True
         self.resolves = 0                          # steps solved again with larger margins
+        self.terms: CollisionTerms | None = None   # of the margins in use (for /diagnostics)
 
     def take_pose(self, now: float, covariance: np.ndarray | None, age: float) -> None:
         self.covariance = covariance
@@ -76,12 +79,15 @@ class Margins:
         return base.replace(collision_margin=base.collision_margin + self.collision,
                             balance_margin=base.balance_margin + self.balance)
 
-    def _required(self, q: np.ndarray, base: ControllerParams, rates: Rates) -> tuple[float, float]:
+    def _required(self, q: np.ndarray, base: ControllerParams, rates: Rates,
+                  world: tuple[Any, ...]) -> tuple[tuple[float, float], CollisionTerms]:
         age = self._ages.largest()
         self.delay_ok = delay_ok(base.eta_collision, age + base.dt)
-        return (quantized(collision_margin(self.model, base, self.unc, evaluate(self.model, q),
-                                           self.covariance, age, rates)),
-                quantized(balance_margin(self.model, base, self.unc, rates)))
+        state = evaluate(self.model, q)
+        obstacles, walls = (tuple(world) + (None, None))[:2]
+        terms = collision_terms(self.model, base, self.unc, state, self.covariance, age, rates,
+                                Pairs.of(self.model, base, state, obstacles, walls))
+        return (quantized(terms.margin), quantized(balance_margin(self.model, base, self.unc, rates))), terms
 
     def step(self, controller: Controller, base: ControllerParams, now: float, q: np.ndarray,
              q_goal: np.ndarray, *world: Any) -> tuple[Controller, StepResult]:
@@ -91,27 +97,39 @@ class Margins:
             return controller, controller.step(q, q_goal, *world)
         recent = self._rates.largest(Rates.max)
         for _ in range(2):
-            margins = self._required(q, base, recent)
+            margins, self.terms = self._required(q, base, recent, world)
             if margins != (self.collision, self.balance):
                 self.collision, self.balance = margins
                 controller = self.build(self.apply(base))
             result = controller.step(q, q_goal, *world)
             if not result.status.ok:
                 break
-            own = Rates.of(result.q_dot, result.state, result.u)
+            own = Rates.of(result.q_dot, result.state)
             rates = recent.max(own)
-            needed = self._required(q, base, rates)
+            needed, _ = self._required(q, base, rates, world)
             if needed[0] <= self.collision and needed[1] <= self.balance:
                 break
             recent = rates
             self.resolves += 1
-        self._rates.add(now, Rates.of(result.q_dot, result.state, result.u) if result.status.ok else STILL)
+        self._rates.add(now, Rates.of(result.q_dot, result.state) if result.status.ok else STILL)
         return controller, result
+
+    def breakdown(self) -> dict[str, float]:
+        """The largest of each collision term over the pairs that count (0: none)."""
+        terms = self.terms
+        if terms is None:
+            return {}
+        near = terms.near
+        circle = near.any(axis=1)
+        return {"margin_noise_m": float(np.max(terms.noise[circle], initial=0.0)),
+                "margin_curvature_m": float(np.max(terms.curvature[circle], initial=0.0)),
+                "margin_slip_m": float(np.max(terms.slip[near], initial=0.0)),
+                "margin_near_pairs": int(np.count_nonzero(near))}
 
     def values(self) -> dict[str, Any]:
         """For /diagnostics."""
         cov = self.unc.pose_covariance(self.covariance)
-        return {"margin_collision_m": self.collision, "margin_balance_m": self.balance,
+        return {**self.breakdown(), "margin_collision_m": self.collision, "margin_balance_m": self.balance,
                 "pose_sigma_xy_m": math.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0)),
                 "pose_sigma_theta_rad": math.sqrt(max(float(cov[2, 2]), 0.0)),
                 "pose_covariance": "configured" if self.covariance is None else "message",
