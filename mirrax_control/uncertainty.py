@@ -238,17 +238,22 @@ def near_pairs(required: np.ndarray, error: np.ndarray, gaps: np.ndarray, eta: f
 
 def collision_terms(model: RobotModel, params: ControllerParams, unc: UncertaintyParams,
                     state: KinematicState, pose_covariance: np.ndarray | None, age: float,
-                    rates: Rates, pairs: Pairs | None = None) -> CollisionTerms:
+                    rates: Rates, pairs: Pairs | None = None, predicted: bool = False) -> CollisionTerms:
     """The terms at the estimate `state`, for the world's `pairs` (None: no world known, every
-    circle counts with its slip in any direction)."""
+    circle counts with its slip in any direction). `predicted`: the estimate is the measurement
+    moved on to now by the commands since its stamp (latency compensation), so the curvature
+    spans the period only, and slip adds the prediction's error (prediction_error)."""
     g = params.eta_collision * params.dt
     base = noise_gain(g, correlation(params.dt, unc.correlation_time))
     cov = q_covariance(base * unc.pose_covariance(pose_covariance),
                        math.sqrt(injected_gain(g)) * unc.sigma_legs)
     horizon = age + params.dt
     noise = unc.confidence * circle_sigmas(state, cov)
-    curvature = 0.5 * circle_accelerations(model, rates, state) * horizon ** 2
+    accel = circle_accelerations(model, rates, state)
+    curvature = 0.5 * accel * (params.dt if predicted else horizon) ** 2
     slip = slip_margins(params, unc, rates, None if pairs is None else pairs.normals, len(noise))
+    if predicted:
+        slip = slip + prediction_error(model, unc, rates, slip.shape, age)
     if pairs is None:
         return CollisionTerms(noise, curvature, slip, np.ones(slip.shape, dtype=bool))
     required = (noise + curvature)[:, None] + slip
@@ -258,13 +263,30 @@ def collision_terms(model: RobotModel, params: ControllerParams, unc: Uncertaint
                           near_pairs(required, error, pairs.gaps, params.eta_collision, horizon))
 
 
+def prediction_error(model: RobotModel, unc: UncertaintyParams, rates: Rates,
+                     shape: tuple[int, int], age: float) -> np.ndarray:
+    """s age (|J_i q_dot_locked| + |J_i q_dot_cmd|) (n_c, n_e): a prediction by the commands moves
+    the estimate at q_dot_cmd, the true robot at (1 - s) q_dot_cmd + s q_dot_locked, so over the
+    age they part by s age |J_i (q_dot_locked - q_dot_cmd)| (|J_i q_dot_cmd| <= v + theta_dot
+    |r_i| + l_i phi_dot_i)."""
+    if unc.slip <= 0.0 or rates.locked is None:
+        return np.zeros(shape)
+    legs = np.array(rates.legs)
+    leg_rate = np.where(model.circle_leg >= 0, legs[model.circle_leg_index], 0.0)
+    lever = np.hypot(*model.circle_anchor.T) + model.circle_reach
+    commanded = rates.v + rates.yaw * lever + model.circle_reach * leg_rate
+    locked = np.max(np.linalg.norm(rates.locked, axis=-1), axis=0)
+    return np.broadcast_to((unc.slip * age * (locked + commanded))[:, None], shape).copy()
+
+
 def collision_margin(model: RobotModel, params: ControllerParams, unc: UncertaintyParams,
                      state: KinematicState, pose_covariance: np.ndarray | None, age: float,
-                     rates: Rates, pairs: Pairs | None = None) -> float:
+                     rates: Rates, pairs: Pairs | None = None, predicted: bool = False) -> float:
     """m_c (m), added to every d of Eq. (14) (circles and walls)."""
     if not unc.enable:
         return 0.0
-    return collision_terms(model, params, unc, state, pose_covariance, age, rates, pairs).margin
+    return collision_terms(model, params, unc, state, pose_covariance, age, rates, pairs,
+                           predicted).margin
 
 
 def slip_margins(params: ControllerParams, unc: UncertaintyParams, rates: Rates,

@@ -27,6 +27,7 @@ from mirrax_control.uncertainty import (
     locked_circle_velocities,
     near_pairs,
     noise_gain,
+    prediction_error,
     q_covariance,
     slip_margins,
 )
@@ -215,6 +216,9 @@ def test_margins_hand_values():
     grad, curv = balance_constants(MODEL)
     assert balance_margin(MODEL, params, unc, rates) == pytest.approx(
         3.0 * math.sqrt(0.9025 / 0.0975) * grad * 0.001 + 0.5 * curv * 0.8 ** 2 * 0.05 ** 2)
+    # predicted to now (latency compensation): the curvature of the period only, whatever the age
+    assert collision_margin(MODEL, params, UNC, state, None, 0.2, rates, None, True) == pytest.approx(
+        0.5 * float(accel.max()) * 0.05 ** 2)
     off = UncertaintyParams(False, 3.0, 0.01, 0.01, 0.01, 0.0, 0.5)
     assert collision_margin(MODEL, params, off, state, cov, 0.1, rates) == 0.0
     assert balance_margin(MODEL, params, off, rates) == 0.0
@@ -273,6 +277,22 @@ def test_slip_margins_hand_values():
     np.testing.assert_allclose(pairs.normals[centre, 0], [-1.0, 0.0], atol=1e-12)
     # the still robot: no slip margin
     assert np.all(slip_margins(PARAMS, unc, STILL, pairs.normals, len(MODEL.circle_leg)) == 0.0)
+
+
+def test_prediction_error_hand_values():
+    """s age (|locked| + v + theta_dot |r_i| + l_i phi_dot_i): the base circle at x_b = 0.2 with
+    a locked velocity (0.3, 0.4), v 0.1, yaw 0.5, s 0.2, age 0.1: 0.2 0.1 (0.5 + 0.1 + 0.1)."""
+    base = list(MODEL.circle_offset[MODEL.circle_leg < 0])
+    i = base.index(0.2)
+    locked = np.zeros((1, len(MODEL.circle_leg), 2))
+    locked[0, i] = (0.3, 0.4)
+    unc = UncertaintyParams(True, 3.0, 0.0, 0.0, 0.0, 0.0, 0.2)
+    error = prediction_error(MODEL, unc, Rates(0.1, 0.5, (0.0, 0.0), locked), (len(MODEL.circle_leg), 2), 0.1)
+    assert error[i].tolist() == pytest.approx([0.2 * 0.1 * 0.7] * 2)
+    outer2 = int(np.flatnonzero((MODEL.circle_leg == 1) & (MODEL.circle_offset == 0.4005))[0])
+    error = prediction_error(MODEL, unc, Rates(0.0, 0.0, (0.0, 0.8), locked), (len(MODEL.circle_leg), 1), 0.1)
+    assert error[outer2, 0] == pytest.approx(0.2 * 0.1 * 0.4005 * 0.8)  # l phi_dot, nothing locked there
+    assert np.all(prediction_error(MODEL, UNC, Rates(0.1, 0.5, (0.0, 0.0), locked), (10, 1), 0.1) == 0.0)
 
 
 def test_only_near_pairs_count():

@@ -107,8 +107,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--tasks", type=int, default=10)
     ns = parser.parse_args(argv)
     for level in LEVELS:
-        if ns.effects:
-            cases = [((level[0], 0.0, 0.0), False), ((0.0, level[1], 0.0), False), ((0.0, 0.0, level[2]), False)]
+        if ns.effects:  # each effect alone (at level 0 they are one case)
+            alone = dict.fromkeys([(level[0], 0.0, 0.0), (0.0, level[1], 0.0), (0.0, 0.0, level[2])])
+            cases = [(case, False) for case in alone]
         else:
             cases = [(level, True), (level, False)]
         for case, margins in cases:

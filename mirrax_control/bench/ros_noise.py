@@ -53,7 +53,10 @@ from mirrax_control.sim.summary import is_reached
 
 LEVELS = ((0.0, 0.0, 0.0), (0.005, 0.05, 0.10), (0.010, 0.10, 0.20))  # noise (m, rad), latency (s), slip
 TASK_DURATION = 30.0     # s per walls/clutter task (pressed against the obstacles after ~15 s)
-GAP_DURATION = 120.0     # s for the narrow gap (reached at ~40 s without noise, ~55-80 s at the top level)
+GAP_DURATION = 120.0     # s for the narrow gap (reached at ~40 s without noise)
+# at the top level: the pose's age on a busy machine (0.1-0.25 s on top of the 100 ms) grows the
+# margins, and a ROS run at load 18 reached the gap at 117 s (README, Measured over ROS)
+TOP_GAP_DURATION = 180.0
 OFF_TASKS = 3            # walls/clutter tasks also run with the margins off
 STARTUP_TIMEOUT = 30.0   # s for both nodes to start, discover each other and load the obstacles
 NODES = ("setpoint_node", "mock_driver_node")
@@ -209,6 +212,8 @@ def benchmark(count: int = 10, seed: int = 0, margin_modes: tuple[bool, ...] = (
         for margins in margin_modes:
             # margins off: the narrow gap (reached: the time the margins cost) and OFF_TASKS more
             for scenario in task_list(count, seed)[:None if margins else 1 + OFF_TASKS]:
+                if scenario.name == "narrow_gap" and level == LEVELS[-1]:
+                    scenario = replace(scenario, duration=TOP_GAP_DURATION)
                 run = run_task(scenario, level, margins, domain, logs, seed + k)
                 run["loadavg_1min"] = os.getloadavg()[0]
                 report["runs"].append(run)

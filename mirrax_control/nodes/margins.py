@@ -63,6 +63,7 @@ class Margins:
         self.model, self.unc = model, unc
         self.build = build or (lambda params: Controller(model, params))  # the node's controller
         self.covariance: np.ndarray | None = None  # the last pose's [x, y, yaw] (None: not given)
+        self.predicted = False
         self._ages = Recent(0.0)
         self._rates = Recent(STILL)
         self.collision = self.balance = 0.0       # in use, on top of the configured margins
@@ -70,8 +71,11 @@ class Margins:
         self.resolves = 0                          # steps solved again with larger margins
         self.terms: CollisionTerms | None = None   # of the margins in use (for /diagnostics)
 
-    def take_pose(self, now: float, covariance: np.ndarray | None, age: float) -> None:
-        self.covariance = covariance
+    def take_pose(self, now: float, covariance: np.ndarray | None, age: float,
+                  predicted: bool = False) -> None:
+        """The pose's covariance and age; `predicted`: the controller's q is the pose moved on to
+        the cycle's time by the commands since its stamp (latency compensation)."""
+        self.covariance, self.predicted = covariance, predicted
         self._ages.add(now, age)
 
     def apply(self, base: ControllerParams) -> ControllerParams:
@@ -86,7 +90,7 @@ class Margins:
         state = evaluate(self.model, q)
         obstacles, walls = (tuple(world) + (None, None))[:2]
         terms = collision_terms(self.model, base, self.unc, state, self.covariance, age, rates,
-                                Pairs.of(self.model, base, state, obstacles, walls))
+                                Pairs.of(self.model, base, state, obstacles, walls), self.predicted)
         return (quantized(terms.margin), quantized(balance_margin(self.model, base, self.unc, rates))), terms
 
     def step(self, controller: Controller, base: ControllerParams, now: float, q: np.ndarray,
