@@ -42,6 +42,7 @@ from mirrax_control.dynamixel.chain import (
 )
 from mirrax_control.dynamixel.units import JointScale
 from mirrax_control.model import load_model
+from mirrax_control.nodes.driver_commands import Commands, command_problem
 from mirrax_control.nodes.driver_lifecycle import DriverLifecycle
 from mirrax_control.odometry import WheelOdometry
 
@@ -121,10 +122,7 @@ class DriverNode(DriverLifecycle):
         self._health_every = max(2, round(p["rate_hz"] / p["health_rate_hz"]))
         self._odom_dt_max = p["bus_watchdog_ms"] / 1000.0 + self.period
         self._torque_request: bool | None = None
-        self._wheel_cmd, self._wheel_time = np.zeros(4), -math.inf
-        self._leg_cmd, self._leg_time = np.zeros(2), -math.inf
-        self._leg_hold: np.ndarray | None = None
-        self._wheels_stale = True
+        self.commands = Commands(self.chain.cfg.leg_min, self.chain.cfg.leg_max)
         self._cycle_times: deque[float] = deque(maxlen=max(100, int(10 * p["rate_hz"])))
         self._cycles = self._overruns = self._rejected = self._reconnects = 0
         self._reject_logged: dict[str, float] = {}
@@ -215,14 +213,7 @@ class DriverNode(DriverLifecycle):
 
     # --- commands --------------------------------------------------------------------------
     def _checked(self, msg: Float64MultiArray, topic: str, names: str, length: int) -> np.ndarray | None:
-        data = list(msg.data)
-        problem = ""
-        if len(data) != length:
-            problem = f"field data has {len(data)} values, expected {length} ({names})"
-        else:
-            bad = [(i, v) for i, v in enumerate(data) if not math.isfinite(v)]
-            if bad:
-                problem = f"field data[{bad[0][0]}] = {bad[0][1]} is not finite"
+        problem = command_problem(msg.data, length, names)
         if problem:
             self._rejected += 1
             now = time.monotonic()
@@ -230,37 +221,19 @@ class DriverNode(DriverLifecycle):
                 self._reject_logged[topic] = now
                 self.get_logger().error(f"{topic}: {problem}; command rejected")
             return None
-        return np.array(data)
+        return np.array(msg.data, dtype=float)
 
     def _on_wheel_command(self, msg: Float64MultiArray) -> None:
         values = self._checked(msg, WHEEL_TOPIC, "omega1..omega4 in rad/s", 4)
         if values is not None:
-            self._wheel_cmd, self._wheel_time = values, time.monotonic()
+            self.commands.take_wheels(values, time.monotonic())
 
     def _on_leg_command(self, msg: Float64MultiArray) -> None:
         values = self._checked(msg, LEG_TOPIC, "phi1, phi2 in rad", 2)
-        if values is None:
-            return
-        lo, hi = self.chain.cfg.leg_min, self.chain.cfg.leg_max
-        clamped = np.clip(values, lo, hi)
-        if not np.array_equal(clamped, values):
-            self.get_logger().warning(f"{LEG_TOPIC}: {values.tolist()} clamped to the limits {lo}..{hi}",
-                                      throttle_duration_sec=1.0)
-        self._leg_cmd, self._leg_time = clamped, time.monotonic()
-
-    def _goals(self, now: float) -> tuple[np.ndarray, np.ndarray]:
-        """Wheel rates and leg angles to write: stale commands stop wheels and hold legs."""
-        stale = now - self._wheel_time > self.command_timeout
-        if stale and not self._wheels_stale and self._wheel_time > -math.inf:
-            self.get_logger().warning(f"{WHEEL_TOPIC}: no command for {self.command_timeout} s, wheels stopped")
-        self._wheels_stale = stale
-        wheels = np.zeros(4) if stale else self._wheel_cmd
-        if now - self._leg_time <= self.command_timeout:
-            self._leg_hold = None
-            return wheels, self._leg_cmd
-        if self._leg_hold is None:
-            self._leg_hold = self.chain.position[4:6].copy()
-        return wheels, self._leg_hold
+        if values is not None and self.commands.take_legs(values, time.monotonic()):
+            cfg = self.chain.cfg
+            self.get_logger().warning(f"{LEG_TOPIC}: {values.tolist()} clamped to the limits "
+                                      f"{cfg.leg_min}..{cfg.leg_max}", throttle_duration_sec=1.0)
 
     # --- cycle -----------------------------------------------------------------------------
     def _cycle(self) -> None:
@@ -290,7 +263,9 @@ class DriverNode(DriverLifecycle):
         if now >= self._next_recover:
             self._next_recover = now + 1.0
             self.chain.recover()
-        wheels, legs = self._goals(now)
+        wheels, legs, just_stale = self.commands.goals(now, self.command_timeout, self.chain.position[4:6])
+        if just_stale:
+            self.get_logger().warning(f"{WHEEL_TOPIC}: no command for {self.command_timeout} s, wheels stopped")
         phase = self._cycles % self._health_every
         health = 1 if phase == 0 else 2 if phase == self._health_every // 2 else 0
         t0 = time.perf_counter()
@@ -314,7 +289,8 @@ class DriverNode(DriverLifecycle):
             self._backoff = min(2.0 * self._backoff, self.p["reconnect_backoff_max"])
             return
         self._reconnects += 1
-        self._leg_hold, self._last_read = None, None
+        self.commands.release_hold()
+        self._last_read = None
         self.get_logger().info(f"reconnected to {self.p['port']}: servos re-initialised, resuming")
 
     # --- output ----------------------------------------------------------------------------
@@ -410,6 +386,9 @@ def main(args: list[str] | None = None) -> None:
             rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:  # rclpy's RCLError "context is invalid": SIGINT came amid a callback
+        if node.context.ok():
+            raise
     finally:  # whatever stopped the node, even mid-transfer: wheels zero, torque off
         node.shutdown_hardware()
         node.destroy_node()
