@@ -43,3 +43,12 @@ def test_results_are_counted_per_module_with_the_score():
     assert controller.split() == ["controller", "3", "1", "0", "1", "1", "0", "33.3%"]
     assert total.split()[-1] == "60.0%"  # 3 of the 5 counted
     assert float(total.split()[-1].rstrip("%")) == pytest.approx(100 * 3 / 5)
+
+
+def test_a_test_file_missing_from_the_tree_is_left_out_and_none_left_is_refused(tmp_path):
+    (tmp_path / "test").mkdir()
+    (tmp_path / "test" / "test_modes.py").write_text("")
+    config = tomllib.loads(configuration(["modes"], tmp_path))["tool"]["mutmut"]
+    assert config["pytest_add_cli_args_test_selection"] == ["test/test_modes.py"]
+    with pytest.raises(ValueError, match="driver_commands"):  # mutmut would run every test
+        configuration(["driver_commands"], tmp_path)

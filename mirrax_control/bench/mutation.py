@@ -19,6 +19,7 @@ on 2 cores. --mutants re-runs only the named ones (e.g. the survivors of an earl
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import re
 import shutil
 import subprocess
@@ -27,18 +28,31 @@ import tempfile
 from collections import Counter
 from pathlib import Path
 
-# Module -> (files to mutate, relative to the tree; the core tests that exercise them). ROS tests
-# are left out: they need their own network namespace and seconds per run.
+# Module -> (files to mutate, relative to the tree; the tests that exercise them, ROS-free: the
+# ROS tests need their own network namespace and seconds per run). A test file missing from the
+# tree (an older commit) is left out of the selection.
 CORE_TESTS = ("test/test_constraints.py", "test/test_controller.py", "test/test_balance.py",
               "test/test_culling.py")
 MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     "constraints": ("mirrax_control/constraints/*", CORE_TESTS),
     "controller": ("mirrax_control/controller.py", CORE_TESTS),
-    "solvers": ("mirrax_control/solvers.py", CORE_TESTS),
+    "solvers": ("mirrax_control/solvers.py", (*CORE_TESTS, "test/test_contact.py")),
+    # the servo chain through dynamixel_sdk and the emulator on a pty (test_chain.py runs nodes
+    # over DDS: not here)
     "units": ("mirrax_control/dynamixel/units.py",
-              ("test/test_dxl_protocol.py", "test/test_chain.py", "test/test_dxl_emulator_sdk.py")),
-    "chain": ("mirrax_control/dynamixel/chain.py", ("test/test_chain.py", "test/test_dxl_emulator_sdk.py")),
+              ("test/test_dxl_units.py", "test/test_dxl_emulator_sdk.py", "test/test_dxl_legs.py")),
+    "chain": ("mirrax_control/dynamixel/chain.py",
+              ("test/test_dxl_legs.py", "test/test_dxl_shutdown.py", "test/test_dxl_emulator_sdk.py")),
+    # the nodes' safety paths, in their ROS-free modules: the modes (the input-age and safe-command
+    # decisions), input freshness, the cycle schedule and its watchdog, the message checks
+    # (the mock's command check), the driver's command check, clamp and stale-command hold
+    "modes": ("mirrax_control/modes.py", ("test/test_modes.py", "test/test_node_bookkeeping.py")),
+    "inputs": ("mirrax_control/nodes/inputs.py", ("test/test_node_bookkeeping.py",)),
+    "schedule": ("mirrax_control/nodes/schedule.py", ("test/test_node_bookkeeping.py",)),
+    "conversions": ("mirrax_control/nodes/conversions.py", ("test/test_conversions.py",)),
+    "driver_commands": ("mirrax_control/nodes/driver_commands.py", ("test/test_driver_commands.py",)),
 }
+NODES = ("modes", "inputs", "schedule", "conversions", "driver_commands")
 DEFAULT = ("constraints", "controller")
 TIMEOUT_MULTIPLIER = 5.0  # a mutant times out at 5 x its tests' time (mutmut's default 15)
 COPY = ("mirrax_control", "test", "config", "setup.py")
@@ -51,10 +65,12 @@ def source_tree() -> Path:
     return Path(__file__).resolve().parents[2]
 
 
-def configuration(modules: list[str]) -> str:
-    """mutmut's [tool.mutmut] section for these modules."""
+def configuration(modules: list[str], tree: Path | None = None) -> str:
+    """mutmut's [tool.mutmut] section for these modules (their tests that exist in `tree`)."""
     files = [MODULES[m][0] for m in modules]
-    tests = sorted({t for m in modules for t in MODULES[m][1]})
+    tests = sorted({t for m in modules for t in MODULES[m][1] if tree is None or (tree / t).exists()})
+    if not tests:  # an empty selection would make mutmut run every test, ROS ones included
+        raise ValueError(f"none of the tests of {', '.join(modules)} is in {tree}")
     return "\n".join(["[tool.mutmut]", 'source_paths = ["mirrax_control"]',
                       f"only_mutate = {_toml_list(files)}", 'also_copy = ["config"]',
                       f"pytest_add_cli_args_test_selection = {_toml_list(tests)}",
@@ -105,7 +121,7 @@ def run(tree: Path, modules: list[str], jobs: int, workdir: Path,
             shutil.copytree(source, workdir / name, ignore=shutil.ignore_patterns("__pycache__"))
         elif source.exists():
             shutil.copy2(source, workdir / name)
-    (workdir / "pyproject.toml").write_text(configuration(modules))
+    (workdir / "pyproject.toml").write_text(configuration(modules, tree))
     mutmut = [sys.executable, "-m", "mutmut"]
     subprocess.run(["nice", "-n", "10", *mutmut, "run", "--max-children", str(jobs), *(mutants or [])],
                    cwd=workdir, check=False, stdout=subprocess.DEVNULL)
@@ -122,16 +138,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=1, help="mutants tested at once")
     p.add_argument("--survivors", action="store_true", help="print every surviving mutant's diff")
     p.add_argument("--keep", type=Path, help="work here and keep it (mutmut browse/show later)")
-    p.add_argument("--mutants", nargs="+", metavar="NAME", help="run only these mutants")
+    p.add_argument("--mutants", nargs="+", metavar="NAME",
+                   help="run only these mutants (shell patterns: 'mirrax_control.solvers.*')")
     args = p.parse_args(argv)
     if not (args.tree / "mirrax_control").is_dir():
         p.error(f"--tree: no mirrax_control/ in {args.tree}")
+    try:
+        configuration(args.modules, args.tree)
+    except ValueError as exc:
+        p.error(f"--modules: {exc}")
     with tempfile.TemporaryDirectory(prefix="mirrax-mutation-") as scratch:
         workdir = args.keep or Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
         results = run(args.tree.resolve(), args.modules, args.jobs, workdir, args.mutants)
         if args.mutants:
-            results = {name: status for name, status in results.items() if name in args.mutants}
+            results = {name: status for name, status in results.items()
+                       if any(fnmatch.fnmatchcase(name, pattern) for pattern in args.mutants)}
         if not results:
             print("mutmut produced no results (is mutmut >= 3 installed? pip install -e '.[mutation]')",
                   file=sys.stderr)
