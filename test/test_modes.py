@@ -97,3 +97,72 @@ def test_leaving_reached_does_not_count_as_stalled():
     logic.update(0.0, error(dx=0.5), True, MOVING, False)
     logic.update(1.0, error(dx=0.01), True, STILL, False)
     assert logic.update(10.0, error(dx=0.2), True, MOVING, False) is Mode.TRACKING
+
+
+def test_an_input_exactly_input_timeout_old_is_still_fresh():
+    # 1/4 s steps: exact in binary, so the age equals the timeout exactly
+    assert is_fresh(1.25, 1.0, 0.25)
+    assert not is_fresh(1.375, 1.0, 0.25)
+    assert is_fresh(1.0, 1.0, 0.0) and not is_fresh(1.0, 1.0, -0.125)
+
+
+def test_the_modes_names_and_severities_as_published_on_diagnostics():
+    """msg_docs/setpoint_node.md: the mode strings and their /diagnostics level."""
+    names = {"waiting": "ok", "tracking": "ok", "reached": "ok", "planning": "ok",
+             "stale_input": "error", "solver_failure": "error", "goal_refused": "error",
+             "balance_limited": "warn", "stalled": "warn", "stopped": "warn"}
+    assert {Mode(name).value: SEVERITY[Mode(name)] for name in names} == names
+    assert len(Mode) == len(names)
+
+
+def test_reached_holds_within_release_tolerances_in_every_component():
+    logic = ModeLogic(Tolerances(), stall_time=5.0, still_speed=0.005)
+    assert logic.update(0.0, GoalError(0.05, 0.05, 0.05), True, STILL, False) is Mode.REACHED  # <=
+    # once reached: up to RELEASE = 2 tolerances in each component (0.1 m, 0.1 rad, 0.1 rad)
+    assert logic.update(0.1, GoalError(0.1, 0.1, 0.1), True, STILL, False) is Mode.REACHED
+    for leaving in (GoalError(0.101, 0.0, 0.0), GoalError(0.0, 0.101, 0.0), GoalError(0.0, 0.0, 0.101)):
+        logic.update(0.2, GoalError(0.04, 0.0, 0.0), True, STILL, False)
+        assert logic.update(0.3, leaving, True, STILL, False) is Mode.TRACKING
+        # left: back to the plain tolerances
+        assert logic.update(0.4, GoalError(0.06, 0.0, 0.0), True, STILL, False) is Mode.TRACKING
+
+
+def test_a_solver_failure_forgets_reached_and_the_stall_clock():
+    logic = ModeLogic(Tolerances(), stall_time=2.0, still_speed=0.005)
+    logic.update(0.0, error(dx=0.04), True, STILL, False)
+    assert logic.update(0.1, error(dx=0.04), False, STILL, False) is Mode.SOLVER_FAILURE
+    assert logic.update(0.2, error(dx=0.09), True, STILL, False) is Mode.TRACKING  # no hysteresis
+    logic.update(1.0, error(dx=0.5), True, MOVING, False)
+    logic.update(2.5, error(dx=0.5), False, MOVING, False)  # the clock of 1.0 is forgotten
+    assert logic.update(3.5, error(dx=0.5), True, MOVING, False) is Mode.TRACKING
+    assert logic.update(5.5, error(dx=0.5), True, MOVING, False) is Mode.STALLED
+
+
+def test_progress_must_exceed_a_tenth_of_the_normalised_error():
+    """Tolerance 1/8 m: the normalised error is 8 xy (exact: a power of two)."""
+    tol = Tolerances(xy=0.125)
+    logic = ModeLogic(tol, stall_time=2.0, still_speed=0.005)
+    assert logic.update(0.0, GoalError(1.0, 0.0, 0.0), True, MOVING, False) is Mode.TRACKING  # 8.0
+    # 0.5 better: progress, the clock restarts at 1.5
+    assert logic.update(1.5, GoalError(0.9375, 0.0, 0.0), True, MOVING, False) is Mode.TRACKING
+    assert logic.update(3.0, GoalError(0.9375, 0.0, 0.0), True, MOVING, False) is Mode.TRACKING
+    assert logic.update(3.5, GoalError(0.9375, 0.0, 0.0), True, MOVING, False) is Mode.STALLED
+    logic.reset()
+    logic.update(0.0, GoalError(1.0, 0.0, 0.0), True, MOVING, False)
+    just = GoalError((8.0 - 0.1) / 8.0, 0.0, 0.0)  # exactly 0.1 better, not more: no progress
+    assert just.normalised(tol) == 8.0 - 0.1
+    assert logic.update(1.5, just, True, MOVING, False) is Mode.TRACKING
+    assert logic.update(2.0, just, True, MOVING, False) is Mode.STALLED  # the clock of 0.0 ran on
+    better = GoalError(7.8 / 8.0, 0.0, 0.0)  # 0.2 better
+    assert logic.update(2.5, better, True, MOVING, False) is Mode.TRACKING
+    assert logic.update(4.0, better, True, MOVING, False) is Mode.TRACKING
+
+
+def test_balance_limited_below_still_speed_in_every_component():
+    logic = ModeLogic(Tolerances(), stall_time=5.0, still_speed=0.005)
+    for k in range(5):
+        rate = np.zeros(5)
+        rate[k] = -0.005  # at still_speed: moving
+        assert logic.update(0.0, error(dleg=0.3), True, rate, True) is Mode.TRACKING
+        rate[k] = -0.0049
+        assert logic.update(0.0, error(dleg=0.3), True, rate, True) is Mode.BALANCE_LIMITED
