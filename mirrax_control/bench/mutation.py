@@ -7,14 +7,15 @@ there, `mutmut run` runs under nice, and each module's counts and score are prin
 
     score = (killed + timeout) / (mutants - skipped)
 
-A mutant no selected test runs ('no tests') counts as surviving, a timeout as killed (on a busy
-machine a slow survivor can time out: the counts show them apart). Each mutant runs only the
+A mutant no selected test runs ('no tests') counts as surviving, a timeout as killed. mutmut's
+timeout is wall-clock, so under nice on a busy machine a slow survivor can time out: the counts
+show them apart; re-run the timeouts alone with a larger --timeout-multiplier to tell. Each mutant runs only the
 selected tests that call the mutated function (mutmut's own selection), -x, so killing is fast;
 the 838 mutants of constraints/ + controller.py still take about 1.5 h at a load average of 18
 on 2 cores. --mutants re-runs only the named ones (e.g. the survivors of an earlier run).
 
     mirrax-mutation [--modules constraints controller ...] [--jobs 1] [--survivors] [--keep DIR]
-                    [--mutants NAME ...]
+                    [--mutants NAME ...] [--timeout-multiplier 5]
 """
 from __future__ import annotations
 
@@ -54,7 +55,9 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 NODES = ("modes", "inputs", "schedule", "conversions", "driver_commands")
 DEFAULT = ("constraints", "controller")
-TIMEOUT_MULTIPLIER = 5.0  # a mutant times out at 5 x its tests' time (mutmut's default 15)
+# a mutant times out at 5 x its tests' time in wall-clock (mutmut's default 15): a hung mutant
+# costs 5 x; under nice on a loaded machine slow survivors time out too (--timeout-multiplier)
+TIMEOUT_MULTIPLIER = 5.0
 COPY = ("mirrax_control", "test", "config", "setup.py")
 KILLED = {"killed", "timeout", "caught by type check"}
 _RESULT = re.compile(r"^\s*(?P<name>\S+__mutmut_\d+): (?P<status>.+?)\s*$")
@@ -65,7 +68,8 @@ def source_tree() -> Path:
     return Path(__file__).resolve().parents[2]
 
 
-def configuration(modules: list[str], tree: Path | None = None) -> str:
+def configuration(modules: list[str], tree: Path | None = None,
+                  timeout_multiplier: float = TIMEOUT_MULTIPLIER) -> str:
     """mutmut's [tool.mutmut] section for these modules (their tests that exist in `tree`)."""
     files = [MODULES[m][0] for m in modules]
     tests = sorted({t for m in modules for t in MODULES[m][1] if tree is None or (tree / t).exists()})
@@ -74,7 +78,7 @@ def configuration(modules: list[str], tree: Path | None = None) -> str:
     return "\n".join(["[tool.mutmut]", 'source_paths = ["mirrax_control"]',
                       f"only_mutate = {_toml_list(files)}", 'also_copy = ["config"]',
                       f"pytest_add_cli_args_test_selection = {_toml_list(tests)}",
-                      f"timeout_multiplier = {TIMEOUT_MULTIPLIER}", ""])
+                      f"timeout_multiplier = {timeout_multiplier}", ""])
 
 
 def _toml_list(items: list[str]) -> str:
@@ -114,14 +118,14 @@ def summarize(results: dict[str, str], modules: list[str]) -> list[str]:
 
 
 def run(tree: Path, modules: list[str], jobs: int, workdir: Path,
-        mutants: list[str] | None = None) -> dict[str, str]:
+        mutants: list[str] | None = None, timeout_multiplier: float = TIMEOUT_MULTIPLIER) -> dict[str, str]:
     for name in COPY:
         source = tree / name
         if source.is_dir():
             shutil.copytree(source, workdir / name, ignore=shutil.ignore_patterns("__pycache__"))
         elif source.exists():
             shutil.copy2(source, workdir / name)
-    (workdir / "pyproject.toml").write_text(configuration(modules, tree))
+    (workdir / "pyproject.toml").write_text(configuration(modules, tree, timeout_multiplier))
     mutmut = [sys.executable, "-m", "mutmut"]
     subprocess.run(["nice", "-n", "10", *mutmut, "run", "--max-children", str(jobs), *(mutants or [])],
                    cwd=workdir, check=False, stdout=subprocess.DEVNULL)
@@ -137,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="source tree with mirrax_control/, test/, config/ (default: this one)")
     p.add_argument("--jobs", type=int, default=1, help="mutants tested at once")
     p.add_argument("--survivors", action="store_true", help="print every surviving mutant's diff")
+    p.add_argument("--timeout-multiplier", type=float, default=TIMEOUT_MULTIPLIER,
+                   help="wall-clock timeout of a mutant in units of its tests' time")
     p.add_argument("--keep", type=Path, help="work here and keep it (mutmut browse/show later)")
     p.add_argument("--mutants", nargs="+", metavar="NAME",
                    help="run only these mutants (shell patterns: 'mirrax_control.solvers.*')")
@@ -150,7 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="mirrax-mutation-") as scratch:
         workdir = args.keep or Path(scratch)
         workdir.mkdir(parents=True, exist_ok=True)
-        results = run(args.tree.resolve(), args.modules, args.jobs, workdir, args.mutants)
+        results = run(args.tree.resolve(), args.modules, args.jobs, workdir, args.mutants,
+                      args.timeout_multiplier)
         if args.mutants:
             results = {name: status for name, status in results.items()
                        if any(fnmatch.fnmatchcase(name, pattern) for pattern in args.mutants)}
