@@ -122,7 +122,8 @@ def run(tree: Path, modules: list[str], jobs: int, workdir: Path,
     for name in COPY:
         source = tree / name
         if source.is_dir():
-            shutil.copytree(source, workdir / name, ignore=shutil.ignore_patterns("__pycache__"))
+            shutil.copytree(source, workdir / name, ignore=shutil.ignore_patterns("__pycache__"),
+                            dirs_exist_ok=True)  # --keep again: mutmut reuses its stats
         elif source.exists():
             shutil.copy2(source, workdir / name)
     (workdir / "pyproject.toml").write_text(configuration(modules, tree, timeout_multiplier))
