@@ -166,3 +166,15 @@ def test_balance_limited_below_still_speed_in_every_component():
         assert logic.update(0.0, error(dleg=0.3), True, rate, True) is Mode.TRACKING
         rate[k] = -0.0049
         assert logic.update(0.0, error(dleg=0.3), True, rate, True) is Mode.BALANCE_LIMITED
+
+
+def test_normalised_error_and_within_by_hand():
+    tol = Tolerances(0.5, 0.02, 0.3)
+    e = GoalError(0.25, 0.04, 0.9)  # 0.5, 2 and 3 tolerances
+    assert e.normalised(tol) == pytest.approx(math.sqrt(0.25 + 4.0 + 9.0))
+    assert GoalError(0.75, 0.0, 0.0).normalised(tol) == pytest.approx(1.5)
+    assert GoalError(0.0, 0.03, 0.0).normalised(tol) == pytest.approx(1.5)
+    assert GoalError(0.0, 0.0, 0.45).normalised(tol) == pytest.approx(1.5)
+    assert GoalError(0.5, 0.02, 0.3).within(tol)              # the default factor is 1
+    assert not GoalError(0.6, 0.0, 0.0).within(tol)
+    assert GoalError(0.6, 0.0, 0.0).within(tol, factor=1.5)

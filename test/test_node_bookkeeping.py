@@ -82,6 +82,7 @@ def test_schedule_boundaries_in_exact_quarter_periods():
 
 def test_input_ages_and_what_is_stale_by_topic():
     inputs = Inputs("pose", "joint_states")
+    assert inputs.pose is None and inputs.legs is None  # the safe command then sends no legs
     assert inputs.ages(1.0) == {"pose_age_s": float("inf"), "joint_states_age_s": float("inf")}
     inputs.take_pose(np.array([1.0, 2.0, 0.5]), 1.0)
     assert inputs.stale_detail(1.0, 0.25) == "no valid joint_states yet"
@@ -97,5 +98,7 @@ def test_input_ages_and_what_is_stale_by_topic():
     inputs.lack_joints(["phi1", "phi2"], [])
     assert inputs.stale_detail(1.375, 0.25) == ("joint_states 0.38 s old (input_timeout 0.25 s); "
                                                 "joint_states lacks joints phi1, phi2 (has none)")
+    inputs.lack_joints(["phi2"], ["phi1", "wheel1"])
+    assert inputs.stale_detail(1.375, 0.25).endswith("lacks joints phi2 (has phi1, wheel1)")
     inputs.take_legs(np.array([0.2, -0.1]), 1.375)      # complete again
     assert inputs.fresh(1.375, 0.25) and inputs.stale_detail(1.375, 0.25) == ""
