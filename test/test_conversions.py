@@ -191,3 +191,51 @@ def test_throttle_reports_once_per_key_and_period():
     assert t.ready("odom") and not t.ready("odom") and t.ready("scan") and not t.ready("scan")
     always = Throttle(period=-1.0)
     assert always.ready("odom") and always.ready("odom")
+
+
+@pytest.mark.parametrize("field", ["pose.position.x", "pose.position.y", "scale.x", "scale.y"])
+def test_marker_circle_names_each_non_finite_field(field):
+    m = Marker(type=Marker.SPHERE)
+    m.scale.x = m.scale.y = 0.2
+    part, name = field.rsplit(".", 1)
+    setattr(m.pose.position if part == "pose.position" else m.scale, name, math.nan)
+    with pytest.raises(InvalidField, match=rf"^obstacles\[3\]\.{field} is nan$"):
+        marker_circle(m, "obstacles[3]")
+
+
+def test_zero_sizes_are_valid():
+    m = Marker(type=Marker.CYLINDER)
+    m.scale.x, m.scale.y = 0.0, 0.4
+    assert marker_circle(m)[2] == pytest.approx(0.2)
+    m.scale.x, m.scale.y = 0.4, 0.0
+    assert marker_circle(m)[2] == pytest.approx(0.2)
+    wall = _marker(Marker.LINE_STRIP, [(0, 0), (1, 0)])  # two points: the fewest, one wall
+    wall.scale.x = 0.0
+    np.testing.assert_allclose(marker_walls(wall), [[1, 2, 1, 3, 0.0]], atol=1e-12)
+    pair = _marker(Marker.LINE_LIST, [(0, 0), (1, 0)])
+    np.testing.assert_allclose(marker_walls(pair), [[1, 2, 1, 3, 0.05]], atol=1e-12)
+
+
+@pytest.mark.parametrize("where, message", [
+    ("x", r"^walls\.points\[1\]\.x is inf$"),
+    ("scale", r"^walls\.scale\.x is nan$"),
+    ("pose", r"^walls\.pose\.position\.x is nan$"),
+])
+def test_marker_walls_name_each_non_finite_field(where, message):
+    m = _marker(Marker.LINE_STRIP, [(0, 0), (1, 0)])
+    if where == "x":
+        m.points[1].x = math.inf
+    elif where == "scale":
+        m.scale.x = math.nan
+    else:
+        m.pose.position.x = math.nan
+    with pytest.raises(InvalidField, match=message):
+        marker_walls(m, "walls")
+
+
+def test_small_and_zero_variances_are_a_covariance():
+    """A mocap's variances are tiny, and one may be exactly 0 (known exactly): both are valid."""
+    full = np.zeros((6, 6))
+    full[0, 0], full[1, 1], full[5, 5], full[0, 1], full[1, 0] = 1e-4, 2.5e-5, 0.0, 1e-6, 1e-6
+    np.testing.assert_array_equal(pose_covariance(full.ravel().tolist()),
+                                  [[1e-4, 1e-6, 0.0], [1e-6, 2.5e-5, 0.0], [0.0, 0.0, 0.0]])
