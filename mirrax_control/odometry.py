@@ -12,6 +12,16 @@ from mirrax_control.kinematics import configuration_rate
 from mirrax_control.model import RobotModel
 
 
+def encoder_rates(previous: np.ndarray, current: np.ndarray, dt: float, jump: float,
+                  read: np.ndarray) -> np.ndarray:
+    """Wheel rates (rad/s) over the last dt s from the wheel angles at its ends: exact however
+    irregular the samples, where a rate read at one instant times dt is not. A wheel whose angle
+    changed faster than `jump` rad/s restarted its count (a servo rebooted): `read` (its rate as
+    read) stands in for it."""
+    rates = (np.asarray(current, float) - np.asarray(previous, float)) / dt
+    return np.where(np.abs(rates) > jump, read, rates)
+
+
 class WheelOdometry:
     def __init__(self, model: RobotModel, q0: np.ndarray | None = None) -> None:
         self.model = model

@@ -186,7 +186,10 @@ def test_invalid_commands_are_rejected(rig) -> None:
     assert "wheel_velocity_controller/commands: field data has 3 values, expected 4" in out
     assert "leg_position_controller/commands: field data[1] = nan is not finite" in out
     assert all(abs(v) < 938 for v in before)  # 9 rad/s x 2.5 = 214.9 rpm = 938.4 units
-    assert [emulator.value(i, ct.GOAL_VELOCITY) for i in WHEEL_IDS] in (before, [0, 0, 0, 0])
+    # each wheel keeps its last valid goal or is stopped by the stale-command rule (per wheel: a
+    # servo re-initialised on a busy machine skips a cycle's write, seen as [52, 0, 0, 0])
+    after = [emulator.value(i, ct.GOAL_VELOCITY) for i in WHEEL_IDS]
+    assert all(v in (b, 0) for v, b in zip(after, before, strict=True)), (before, after)
     assert probe.wait(lambda: int(bus_value(probe, "rejected_commands") or 0) >= 2, 10.0)
 
 
@@ -296,13 +299,17 @@ def test_odometry_follows_emulated_wheels(rig) -> None:
     probe.drive([0.0] * 4, legs, lambda: False, 0.2)
     q0 = _odom_q(probe, legs)
     wheels = [0.6, 0.2, -0.3, 0.5]
-    w0 = probe.joint_state.position[0]
+    w0 = np.array(probe.joint_state.position[:4])
     probe.drive(wheels, legs, lambda: False, 1.0)
-    probe.drive([0.0] * 4, legs, lambda: abs(probe.joint_state.velocity[0]) < 1e-6, 10.0)
+    probe.drive([0.0] * 4, legs, lambda: np.all(np.abs(probe.joint_state.velocity[:4]) < 1e-6), 10.0)
     probe.drive([0.0] * 4, legs, lambda: False, 0.1)
-    duration = (probe.joint_state.position[0] - w0) / wheels[0]  # time the wheels really turned
+    # the reference: each wheel's true rotation (Present Position), not the commanded rate times
+    # wheel1's time: on a busy machine the wheels do not start and stop together (a stalled
+    # driver cycle, a command that went stale, a servo re-initialised)
+    turned = np.array(probe.joint_state.position[:4]) - w0
+    duration = turned[0] / wheels[0]  # time the wheels really turned, as wheel1 measures it
     q = q0.copy()
-    u = np.array(wheels + [0.0, 0.0])
+    u = np.concatenate([turned / duration, [0.0, 0.0]])
     for _ in range(200):
         q = q + duration / 200 * configuration_rate(model, q, u)
     got = _odom_q(probe, legs)

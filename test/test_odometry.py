@@ -47,3 +47,14 @@ def test_leg_motion_and_measured_angles(model) -> None:
     assert odom.q[3:] == pytest.approx([0.102, -0.102], abs=1e-6)
     odom.update(np.zeros(6), 0.01, phi=np.array([0.5, -0.5]))
     assert odom.q[3:] == pytest.approx([0.5, -0.5])
+
+
+def test_encoder_rates_are_the_angle_increments_and_a_restarted_count_reads_its_rate():
+    from mirrax_control.odometry import encoder_rates
+    previous = np.array([1.0, -2.0, 0.5, 100.0])
+    current = np.array([1.25, -2.5, 0.5, 3.0])  # wheel4: 97 rad back in 0.25 s, a reboot
+    read = np.array([9.0, 9.0, 9.0, 0.75])
+    # 0.25 s: 1 rad/s, -2 rad/s, 0, and wheel4's rate as read; jump limit 3.2 rad/s
+    np.testing.assert_array_equal(encoder_rates(previous, current, 0.25, 3.2, read), [1.0, -2.0, 0.0, 0.75])
+    # exactly at the jump limit (0.8 rad in 0.25 s = 3.2 rad/s): an increment, not a restart
+    np.testing.assert_array_equal(encoder_rates([0.0], [0.8], 0.25, 3.2, [0.0]), [3.2])

@@ -44,7 +44,7 @@ from mirrax_control.dynamixel.units import JointScale
 from mirrax_control.model import load_model
 from mirrax_control.nodes.driver_commands import Commands, command_problem
 from mirrax_control.nodes.driver_lifecycle import DriverLifecycle
-from mirrax_control.odometry import WheelOdometry
+from mirrax_control.odometry import WheelOdometry, encoder_rates
 
 WHEEL_TOPIC = "wheel_velocity_controller/commands"
 LEG_TOPIC = "leg_position_controller/commands"
@@ -129,6 +129,7 @@ class DriverNode(DriverLifecycle):
         self._backoff, self._next_attempt = 0.1, 0.0
         self._last_error = ""
         self._last_read: float | None = None
+        self._last_wheels = np.zeros(4)  # wheel angles (rad) at _last_read
         self._next_recover = self._next_diag = 0.0
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -304,11 +305,17 @@ class DriverNode(DriverLifecycle):
         self.joint_pub.publish(js)
         if self.odometry is None:
             return
-        # the servos turn at their goal until the bus watchdog stops them: a stalled cycle's
-        # whole dt counts, but never more than the watchdog lets the wheels run unattended
-        dt = 0.0 if self._last_read is None else min(now - self._last_read, self._odom_dt_max)
-        self._last_read = now
-        self.odometry.update(self.chain.velocity, dt, self.chain.position[4:6])
+        # the wheels' angle increments since the last cycle (a stalled cycle's whole dt counts);
+        # a wheel whose count restarted: the rate it reads, for at most the time the bus
+        # watchdog lets the wheels run unattended
+        wheels = self.chain.position[:4].copy()
+        dt = 0.0 if self._last_read is None else now - self._last_read
+        rates = np.zeros(4)
+        if dt > 0.0:
+            read = self.chain.velocity[:4] * min(1.0, self._odom_dt_max / dt)
+            rates = encoder_rates(self._last_wheels, wheels, dt, 2.0 * self.chain.cfg.wheel_velocity_limit, read)
+        self._last_read, self._last_wheels = now, wheels
+        self.odometry.update(np.concatenate([rates, self.chain.velocity[4:6]]), dt, self.chain.position[4:6])
         x, y, theta = self.odometry.pose
         vx, vy, wz = self.odometry.twist
         odom = Odometry()
