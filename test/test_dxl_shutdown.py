@@ -34,8 +34,10 @@ def test_shutdown_after_an_interrupted_transfer_stops_wheels_and_releases_torque
     try:
         with emulated_bus(tmp_path, shafts=LEG_SHAFTS) as emulator:
             emulator.latency_s = 0.001  # the status packets take a while: most time is in transfers
-            # a margin no scheduling delay reaches: this test is about shutdown, not timeouts
-            chain = ServoChain(chain_config(emulator.port, timeout_margin_ms=300.0),
+            # a margin no scheduling delay reaches (the emulator is a thread of this process:
+            # under --load 2 a 300 ms margin ran out on three attempts of one reconnect); it
+            # costs nothing here, every packet is answered: this test is about shutdown
+            chain = ServoChain(chain_config(emulator.port, timeout_margin_ms=2000.0),
                                lambda level, msg: logs.append(msg))
             for run in range(RUNS):
                 try:
