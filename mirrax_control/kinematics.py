@@ -73,6 +73,16 @@ def configuration_rate(model: RobotModel, q: np.ndarray, u: np.ndarray) -> np.nd
     return pseudo_inverse(actuation_matrix(model, q)) @ np.asarray(u, dtype=float)
 
 
+def actuated_rate(model: RobotModel, q: np.ndarray, wheels: np.ndarray, legs: np.ndarray) -> np.ndarray:
+    """q_dot of a robot whose legs move at `legs` (rad/s) and whose base moves at the rate that
+    best fits the wheel rates `wheels`: least squares of the wheel rows of Eq. (1). For a feasible
+    u = [wheels, legs] it is configuration_rate(model, q, u); for an infeasible one (the legs
+    stopped at their target while the wheels turn on) the legs keep their rates, as servos do."""
+    a = actuation_matrix(model, q)
+    base = np.linalg.lstsq(a[:4, :3], wheels - a[:4, 3:5] @ legs, rcond=None)[0]
+    return np.concatenate([base, legs])
+
+
 def circle_positions(model: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Collision circle centres in the world frame (n_c, 2) and their Jacobians J_c (n_c, 2, 5)."""
     out = _named(model, q)

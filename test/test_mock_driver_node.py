@@ -25,14 +25,13 @@ from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC
 DOCS = Path(__file__).resolve().parents[1] / "msg_docs" / "mock_driver_node.md"
 
 
-PERIOD = 1.0 / 50.0    # s, the default sim_rate_hz
-MAX_DT = 5.0 * PERIOD  # a longer stall is not integrated (mock_driver_node._on_timer)
+PERIOD = 1.0 / 50.0    # s, the default sim_rate_hz: the longest integration step
 TIMEOUT = 0.2          # s, the default command_timeout
 
 
 class Ticks:
-    """Every integration step of `mock` (wraps its step): the node's clock, its dt, the age of
-    the last wheel command then, and q and q_dot after it."""
+    """Every integration step of `mock` (wraps its step): the node's clock at its end, its dt, the
+    age of the last wheel command then (since it was published), and q and q_dot after it."""
 
     def __init__(self, mock):
         self.now, self.dt, self.command_age, self.q, self.q_dot = [], [], [], [], []
@@ -88,13 +87,15 @@ def test_wheels_move_the_base_as_the_model_says_and_stop_when_commands_go_stale(
         assert r.spin_until(lambda: mock.q[0] > 0.0, 5.0)
         k = len(ticks)
         assert r.spin_until(lambda: len(ticks) >= k + 50, 20.0)  # 1 s at 50 Hz, unloaded
-        # x advances by speed * dt in every tick with a fresh command: the integrated time, which
-        # is the elapsed wall-clock time of each tick, up to MAX_DT after a stall.
+        # x advances by speed * dt in every step with a fresh command; the steps follow each
+        # other without a gap (the whole elapsed time is integrated, after a stall too), each at
+        # most a period long
         x, dt, now = np.array(ticks.q)[k - 1:, 0], np.array(ticks.dt[k:]), np.array(ticks.now[k - 1:])
         fresh = np.array(ticks.command_age[k:]) <= TIMEOUT
         assert fresh.sum() >= 0.5 * len(dt)
         np.testing.assert_allclose(np.diff(x)[fresh], speed * dt[fresh], rtol=1e-6)
-        np.testing.assert_allclose(dt, np.minimum(np.diff(now), MAX_DT), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.diff(now), dt, rtol=0, atol=1e-9)
+        assert dt.max() <= PERIOD + 1e-12
         np.testing.assert_allclose(mock.q[1:], q0[1:], atol=1e-6)  # straight, legs held
         msg = odom.last
         assert (msg.header.frame_id, msg.child_frame_id) == ("odom", "base_link")
@@ -104,11 +105,12 @@ def test_wheels_move_the_base_as_the_model_says_and_stop_when_commands_go_stale(
         np.testing.assert_allclose(joints.last.velocity[:4], u[:4], rtol=1e-9)
         np.testing.assert_allclose(joints.last.position[4:], q0[3:5], atol=1e-9)
         cmd.on = False
-        k = len(ticks)
-        assert r.spin_until(lambda: mock.q_dot[0] == 0.0, 5.0)
+        off, k = time.monotonic(), len(ticks)
+        # stopped, and every command published before `off` is too old to move it again
+        assert r.spin_until(lambda: mock.q_dot[0] == 0.0 and time.monotonic() - off > TIMEOUT, 5.0)
         n = len(ticks)
         assert r.spin_until(lambda: len(ticks) >= n + 15, 5.0)
-        # the wheels stop in the first tick whose last command is older than command_timeout,
+        # the wheels stop in the first step whose last command is older than command_timeout,
         # and not before; then the base stays where it stopped
         age, moving = np.array(ticks.command_age[k:]), np.abs(np.array(ticks.q_dot[k:])[:, 0]) > 0
         np.testing.assert_array_equal(moving, age <= TIMEOUT)
@@ -131,7 +133,8 @@ def test_leg_servo_follows_position_commands_within_the_rate_limit():
 def test_slip_noise_latency_and_pose():
     with ros(25) as r:
         mock = make_mock(r, wheel_slip=0.5, noise_std=0.01, joint_noise_std=0.01, seed=3, latency=0.2, publish_pose=True)
-        ticks = Ticks(mock)  # before the first tick: the k-th odom is the k-th tick's
+        measured, measure = [], mock._measurements  # before the first tick: the k-th odom is its
+        mock._measurements = lambda now, noise: (measured.append(now), measure(now, noise))
         published, publish = [], mock.odom_pub.publish  # the node's clock as each odom goes out
         mock.odom_pub.publish = lambda msg: (published.append(time.monotonic()), publish(msg))
         u = actuation_matrix(mock.model, mock.q) @ np.array([0.05, 0.0, 0.0, 0.0, 0.0])
@@ -149,10 +152,46 @@ def test_slip_noise_latency_and_pose():
         # each odom goes out in the first tick at least `latency` after the tick that measured it:
         # never earlier, and (the median, which a few stalls of a busy machine do not move)
         # within two ticks later
-        delays = np.array(published) - np.array(ticks.now[:len(published)])
+        delays = np.array(published) - np.array(measured[:len(published)])
         assert len(delays) >= 10
         assert delays.min() >= 0.2
         assert np.median(delays) <= 0.2 + 2 * PERIOD
+
+
+def taken_commands(mock):
+    """The wheel commands the mock takes from its subscription (wraps its _command)."""
+    taken, read = [], mock._command
+    mock._command = lambda msg, length, topic: (taken.append(list(msg.data)) if length == 4 else None,
+                                                read(msg, length, topic))[1]
+    return taken
+
+
+def test_only_the_newest_command_is_taken_and_an_old_one_does_not_drive():
+    """KEEP_LAST 1: commands queued while the mock could not run are not executed one by one;
+    and a command is as old as its DDS source timestamp says, not fresh from its late arrival."""
+    with ros(27) as r:
+        mock = make_mock(r, initial_q=[0.0, 0.0, 0.0, 0.3, -0.3])
+        taken = taken_commands(mock)
+        ticks = Ticks(mock)
+        pub = r.probe.create_publisher(Float64MultiArray, WHEEL_TOPIC, 10)
+        assert r.spin_until(lambda: pub.get_subscription_count() == 1 and len(ticks) > 0, 5.0)
+        for k in range(5):  # without spinning: the mock's reader keeps the newest only
+            pub.publish(Float64MultiArray(data=[0.01 * (k + 1)] * 4))
+        assert r.spin_until(lambda: len(taken) >= 1, 5.0)
+        n = len(ticks)
+        assert r.spin_until(lambda: len(ticks) >= n + 5, 5.0)
+        assert taken == [[0.05] * 4]
+        assert r.spin_until(lambda: not np.any(mock.q_dot), 5.0)  # it timed out: standing
+        # a command that waited longer than command_timeout before the mock took it
+        q, mark = mock.q.copy(), len(taken)
+        pub.publish(Float64MultiArray(data=[1.0] * 4))
+        time.sleep(TIMEOUT + 0.1)  # nothing spins: the command ages in the mock's reader
+        assert r.spin_until(lambda: len(taken) > mark, 5.0)
+        n = len(ticks)
+        assert r.spin_until(lambda: len(ticks) >= n + 5, 5.0)
+        assert taken[-1] == [1.0] * 4
+        np.testing.assert_array_equal(mock.q, q)
+        assert np.all(np.array(ticks.command_age[n:]) > TIMEOUT)
 
 
 def test_bad_commands_dropped_and_docs_examples_work():

@@ -1,12 +1,14 @@
 """mock_driver_node: a kinematic stand-in for the robot and driver_node, for tests and the demo.
 
-It takes the driver's command topics and integrates the core's model at sim_rate_hz (the elapsed
-wall-clock time each tick). The legs are stiff position servos: phi_dot = clip((phi_cmd - phi) /
+It takes the driver's command topics and integrates the core's model over the elapsed wall-clock
+time, in steps of at most 1 / sim_rate_hz: at every tick, and when a command arrives (so each
+command acts from its arrival, as on the robot). The legs are stiff position servos: phi_dot = clip((phi_cmd - phi) /
 max(tau, dt), +-rate_limit). The base moves at the rate that best matches the wheel rates
 (1 - wheel_slip) * omega given phi_dot, least squares of the wheel rows of Eq. (1); for a
 kinematically feasible u = [omega, phi_dot] that is exactly q_dot = configuration_rate(model, q, u)
-(Eq. 2). (configuration_rate of an infeasible u would also hold the legs back, as if the
-locked wheels could stop a servo.) Commands older than command_timeout: wheels stop, legs hold.
+(Eq. 2) (kinematics.actuated_rate). Commands older than command_timeout by their age since they
+were published (the DDS source timestamp; a command that waited in a queue is that much older):
+wheels stop, legs hold.
 It publishes what driver_node publishes (joint_states, odom from wheel odometry of the measured
 joint rates) plus, optionally, a motion-capture-like `pose` of the true base, and `~/true_q`, the
 true [x, y, theta, phi1, phi2] (test/debug output). With a `world_file` (a scenario YAML:
@@ -27,14 +29,14 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from mirrax_control import config as cfg
 from mirrax_control.config import ConfigError
 from mirrax_control.controller import wrap_angle
-from mirrax_control.kinematics import actuation_matrix
+from mirrax_control.kinematics import actuated_rate as true_rate
 from mirrax_control.model import RobotModel
 from mirrax_control.modes import is_fresh
 from mirrax_control.nodes import mock_lidar, ros_params
@@ -46,12 +48,13 @@ from mirrax_control.nodes.conversions import (
     float_array_msg,
     quaternion_from_yaw,
 )
+from mirrax_control.nodes.qos import COMMANDS, RELIABLE
 from mirrax_control.nodes.ros_params import Spec
 from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC
 from mirrax_control.odometry import WheelOdometry
 
 JOINT_NAMES = ("wheel1", "wheel2", "wheel3", "wheel4", "phi1", "phi2")  # as driver_node
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+MAX_STALL = 2.0  # s: a longer gap between ticks is integrated only this far (a suspended process)
 
 # name: (default, spec); config/mirrax.yaml's `/**` block repeats these defaults.
 NODE_PARAMETERS: dict[str, tuple[Any, Spec]] = {
@@ -78,13 +81,6 @@ NODE_PARAMETERS: dict[str, tuple[Any, Spec]] = {
 }
 
 
-def true_rate(model: RobotModel, q: np.ndarray, wheels: np.ndarray, legs: np.ndarray) -> np.ndarray:
-    """q_dot with the legs at their servo rates and the base rate that best fits the wheels."""
-    a = actuation_matrix(model, q)
-    base = np.linalg.lstsq(a[:4, :3], wheels - a[:4, 3:5] @ legs, rcond=None)[0]
-    return np.concatenate([base, legs])
-
-
 class MockDriverNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("mock_driver_node", **kwargs)
@@ -104,8 +100,8 @@ class MockDriverNode(Node):
         self._leg_cmd, self._leg_time = q0[3:5].copy(), None
         self._outbox: deque[tuple[float, Any, Any]] = deque()  # (due, publisher, message)
         self._throttle = Throttle()
-        self.create_subscription(Float64MultiArray, WHEEL_TOPIC, self._on_wheels, RELIABLE)
-        self.create_subscription(Float64MultiArray, LEG_TOPIC, self._on_legs, RELIABLE)
+        self.create_subscription(Float64MultiArray, WHEEL_TOPIC, self._on_wheels, COMMANDS)
+        self.create_subscription(Float64MultiArray, LEG_TOPIC, self._on_legs, COMMANDS)
         self.joint_pub = self.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
         self.odom_pub = self.create_publisher(Odometry, "odom", qos_profile_sensor_data)
         self.pose_pub = (self.create_publisher(PoseStamped, "pose", qos_profile_sensor_data)
@@ -116,7 +112,8 @@ class MockDriverNode(Node):
         self.true_pub = self.create_publisher(Float64MultiArray, "~/true_q", RELIABLE)
         self.lidar = mock_lidar.MockLidar(self, self.model, self._values)
         self._period = 1.0 / self._values["sim_rate_hz"]
-        self._last_tick = time.monotonic()
+        self._integrated = time.monotonic()  # the robot is where it is at this time
+        self._measured = (np.concatenate([self.wheel_angle, q0[3:5]]), np.zeros(6))
         self.create_timer(self._period, self._on_timer)
         self.get_logger().info(f"mock robot at q = {q0.tolist()}, {self._values['sim_rate_hz']:g} Hz")
 
@@ -131,18 +128,36 @@ class MockDriverNode(Node):
                 self.get_logger().error(f"{topic}: dropped a command: {exc}")
             return None
 
-    def _on_wheels(self, msg: Float64MultiArray) -> None:
+    def _sent(self, info: dict[str, int]) -> float:
+        """When a command arriving now was published, on time.monotonic(): now less its age by
+        the DDS source timestamp (the same system clock here; 0 when the stamp is missing or
+        ahead)."""
+        now = time.monotonic()
+        age = 1e-9 * (self.get_clock().now().nanoseconds - info.get("source_timestamp", 0))
+        return now - age if 0.0 <= age <= 1.0 else now
+
+    def _on_wheels(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         cmd = self._command(msg, 4, WHEEL_TOPIC)
         if cmd is not None:
-            self._wheel_cmd, self._wheel_time = cmd, time.monotonic()
+            self._advance(time.monotonic())  # the previous command up to now
+            self._wheel_cmd, self._wheel_time = cmd, self._sent(info)
 
-    def _on_legs(self, msg: Float64MultiArray) -> None:
+    def _on_legs(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         cmd = self._command(msg, 2, LEG_TOPIC)
         if cmd is not None:
-            self._leg_cmd, self._leg_time = cmd, time.monotonic()
+            self._advance(time.monotonic())
+            self._leg_cmd, self._leg_time = cmd, self._sent(info)
+
+    def _advance(self, now: float) -> None:
+        """Integrate the robot from where it is up to `now`, in steps of at most a period."""
+        self._integrated = max(self._integrated, now - MAX_STALL)
+        while now - self._integrated > 1e-9:
+            dt = min(self._period, now - self._integrated)
+            self._integrated += dt
+            self.step(dt, self._integrated)
 
     def step(self, dt: float, now: float) -> None:
-        """Advance the robot by dt seconds under the current commands."""
+        """Advance the robot by dt seconds to `now` under the current commands."""
         v = self._values
         timeout = v["command_timeout"]
         phi = self.q[3:5]
@@ -164,10 +179,12 @@ class MockDriverNode(Node):
             rates = rates + self._rng.normal(0.0, joint_noise, 6)
             positions = positions + self._rng.normal(0.0, joint_noise, 6)
         self.odometry.update(rates, dt, phi=positions[4:])
-        self._measurements(now, positions, rates, v["noise_std"])
+        self._measured = (positions, rates)
 
-    def _measurements(self, now: float, positions: np.ndarray, rates: np.ndarray, noise: float) -> None:
-        """Queue joint_states, odom and pose for publishing `latency` s after `now`."""
+    def _measurements(self, now: float, noise: float) -> None:
+        """Queue joint_states, odom and pose, as the robot is now, for publishing `latency` s
+        after `now`."""
+        positions, rates = self._measured
         stamp = self.get_clock().now().to_msg()
         due = now + self._values["latency"]
         joints = JointState(name=list(JOINT_NAMES), position=positions.tolist(), velocity=rates.tolist())
@@ -196,9 +213,8 @@ class MockDriverNode(Node):
 
     def _on_timer(self) -> None:
         now = time.monotonic()
-        dt = min(now - self._last_tick, 5.0 * self._period)  # a long stall is not integrated
-        self._last_tick = now
-        self.step(dt, now)
+        self._advance(now)
+        self._measurements(now, self._values["noise_std"])
         while self._outbox and self._outbox[0][0] <= now:
             _, pub, msg = self._outbox.popleft()
             pub.publish(msg)
