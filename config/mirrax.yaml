@@ -93,6 +93,8 @@
     rate_hz: 20.0                          # control rate (Hz); controller.dt must be 1 / rate_hz
     trigger: input                         # input (a pose runs the cycle; the timer is a watchdog) | timer
     input_timeout: 0.25                    # pose or joint_states older than this (s): safe command
+    latency_compensation: true             # solve at q predicted to now from the commands since the stamps
+    hold_safe: true                        # safety rows also for a command held past its period
     pose_source: odom                      # odom (nav_msgs/Odometry) | pose (geometry_msgs/PoseStamped)
     joint_names: [phi1, phi2]              # joint_states names of leg joints 1 and 2
     world_frame: odom                      # frame of the pose, goals and obstacles
@@ -119,7 +121,7 @@
     # -- mock_driver_node (msg_docs/mock_driver_node.md) --
     sim_rate_hz: 50.0                      # integration and publishing rate (Hz)
     initial_q: [0.0, 0.0, 0.0, 0.0, 0.0]   # start [x, y, theta, phi1, phi2]
-    command_timeout: 0.2                   # older commands (s): wheels stop, legs hold
+    command_timeout: 0.2                   # older commands (s): wheels stop, legs hold (setpoint_node predicts so)
     servo_time_constant: 0.01              # leg position servo tau (s)
     rate_limit: [1.6, 1.6, 1.6, 1.6, 1.6, 1.6]  # actuator rate limits (rad/s)
     wheel_slip: 0.0                        # fraction of the wheel rates lost to slip

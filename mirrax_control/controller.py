@@ -16,6 +16,8 @@ from typing import NamedTuple
 import numpy as np
 
 from mirrax_control.constraints import ChainedLabels, Rows, build_families
+from mirrax_control.constraints.held import FAMILIES as HELD_FAMILIES
+from mirrax_control.constraints.held import held_rows
 from mirrax_control.constraints.port_support import PortSupport
 from mirrax_control.constraints.walls import WallCollision, Walls
 from mirrax_control.kinematics import KinematicState, evaluate
@@ -114,9 +116,12 @@ def check_array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> 
 
 class Controller:
     def __init__(self, model: RobotModel, params: ControllerParams,
-                 backend: Backend | None = None, ports: np.ndarray | None = None) -> None:
+                 backend: Backend | None = None, ports: np.ndarray | None = None,
+                 held: bool = False) -> None:
         """backend: instead of params.backend's (the benchmark's OSQP without its fallback);
-        ports: (k, 6) world/ports.py, where balance is relaxed (set .support.ports to change)."""
+        ports: (k, 6) world/ports.py, where balance is relaxed (set .support.ports to change);
+        held: the safety rows also for the command held past its period (constraints/held.py:
+        legs position-commanded one period ahead, as over ROS)."""
         self.model = model
         self.params = params
         self.support = PortSupport(params, ports)
@@ -125,6 +130,7 @@ class Controller:
         self._u_lim = params.u_lim.tolist()
         self._walls = WallCollision(model, params) if params.enable_collision else None
         self._names = [family.name for family in self._families] + ["walls"] * bool(self._walls)
+        self._held = held
         self.fallbacks = 0  # steps so far in which the backend's fallback ran (diagnostics)
 
     @property
@@ -146,11 +152,15 @@ class Controller:
         if self._walls is not None:  # its rows last: the names above end with it
             rows.append(_NO_ROWS if walls is None else self._walls.rows(
                 state, check_walls(walls) if isinstance(walls, np.ndarray) else walls))
+        names = self._names
+        if self._held:
+            rows.append(held_rows(state, [r for name, r in zip(names, rows) if name in HELD_FAMILIES]))
+            names = [*names, "held"]
         g, lower, upper, h, labels = zip(*rows)
         p = _EYE + self.params.damping * (state.a.T @ state.a) if self.params.damping else _EYE
         qp = QP(p=p, q=self.params.eta * configuration_error(q, q_goal), g=np.concatenate(g),
                 lower=np.concatenate(lower), upper=np.concatenate(upper), labels=ChainedLabels(labels),
-                h=dict(zip(self._names, h)))
+                h=dict(zip(names, h)))
         return state, qp
 
     def step(self, q: np.ndarray, q_goal: np.ndarray, obstacles: np.ndarray | None = None,

@@ -20,6 +20,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,7 @@ from mirrax_control.config import ConfigError
 from mirrax_control.constraints.port_support import PortSupport
 from mirrax_control.kinematics import evaluate
 from mirrax_control.model import RobotModel
+from mirrax_control.modes import SAFE_MODES
 from mirrax_control.nodes.mock_driver_node import MockDriverNode
 from mirrax_control.nodes.planning_adapter import PlanRecorder
 from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC, SetpointNode
@@ -89,8 +91,12 @@ class Mission(Node):
     """Sends obstacles and set-points, records the true state, reports progress."""
 
     def __init__(self, scenario: Scenario, model: RobotModel, params: ControllerParams,
-                 context: Context, listeners: int = 1) -> None:
+                 context: Context, listeners: int = 1,
+                 leg_rates: Callable[[], np.ndarray] | None = None) -> None:
+        """leg_rates: the commanded leg rates (rad/s) now; default: from the leg command, as
+        (phi_cmd - phi_true) / dt."""
         super().__init__("mirrax_demo", context=context)
+        self._leg_rates = leg_rates
         self.scenario, self.model, self.params = scenario, model, params
         self.listeners = listeners  # of the goals: setpoint_node (and the bag recorder)
         self.schedule = Schedule(scenario)
@@ -169,7 +175,8 @@ class Mission(Node):
             self._send(goal)
         values = measure(self.model, self.params, evaluate(self.model, q), self.scenario.obstacles,
                          self.scenario.all_walls, self.support)
-        legs = (np.zeros(2) if self.leg_cmd is None else (self.leg_cmd - q[3:5]) / self.params.dt)
+        legs = (self._leg_rates() if self._leg_rates is not None else np.zeros(2)
+                if self.leg_cmd is None else (self.leg_cmd - q[3:5]) / self.params.dt)
         self.samples.append((t, q, goal.copy(), self.schedule.index, values,
                              np.concatenate([self.wheels, legs])))
         if t >= self._next_print:
@@ -195,6 +202,12 @@ class Mission(Node):
             in_port_wholly=np.array([v.in_port_wholly for v in values], dtype=bool),
             port_depth=np.array([v.port_depth for v in values]),
             planning=self.plans.log(self.status) if self.scenario.planner is not None else None)
+
+
+def commanded_leg_rates(node: SetpointNode) -> np.ndarray:
+    """u[4:] of setpoint_node's last command (zero for the safe command)."""
+    moving = node.result is not None and node.mode not in SAFE_MODES
+    return node.result.u[4:].copy() if moving else np.zeros(2)
 
 
 def progress_line(t: float, q: np.ndarray, mode: str, values: Measures) -> str:
@@ -247,7 +260,10 @@ def run(scenario: Scenario, model: RobotModel, params: ControllerParams, domain_
         setpoint_params, mock_params = node_overrides(scenario, params, world_file)
         nodes.append(SetpointNode(context=context, parameter_overrides=setpoint_params))
         nodes.append(MockDriverNode(context=context, parameter_overrides=mock_params))
-        mission = Mission(scenario, model, params, context, 1 if recorder is None else 2)
+        # the leg rates setpoint_node commanded: its leg command phi + dt u is built on the leg
+        # predicted to now, which a true q sampled at another time does not show
+        mission = Mission(scenario, model, params, context, 1 if recorder is None else 2,
+                          lambda: commanded_leg_rates(nodes[0]))
         nodes.append(mission)
         for node in nodes:
             executor.add_node(node)

@@ -54,7 +54,7 @@ WATCHDOG = 1.5 * PERIOD  # schedule.WATCHDOG_PERIODS: no pose cycle for this lon
 @dataclass(frozen=True)
 class Cycle:
     now: float          # the node's clock (time.monotonic()) at the cycle
-    pose_age: float     # of its inputs then (inf: none yet)
+    pose_age: float     # of its inputs then, by their stamps (inf: none yet)
     legs_age: float
     mode: Mode          # the mode it chose
     source: str         # input | timer
@@ -68,8 +68,13 @@ class Cycles:
         run = node._cycle
 
         def recorded(now, lateness, source):
-            run(now, lateness, source)
-            ages = node.inputs.ages(now)
+            clocks, seconds = [], node._seconds  # the ROS clock the cycle judged its inputs by
+            node._seconds = lambda: (clocks.append(seconds()), clocks[-1])[1]
+            try:
+                run(now, lateness, source)
+            finally:
+                del node._seconds
+            ages = node.inputs.ages(clocks[0])  # by the stamps
             self.events.append(Cycle(now, ages["pose_age_s"], ages["joint_states_age_s"], node.mode,
                                      source))
 
@@ -91,7 +96,7 @@ class FakeRobot:
     probe node; pose_times: when each pose was published."""
 
     def __init__(self, node, q=Q0, names=("wheel1", "phi1", "phi2"), pose_topic="odom", period=0.02):
-        self.q = np.array(q, dtype=float)
+        self.node, self.q = node, np.array(q, dtype=float)
         self.names = list(names)
         self.send_pose = self.send_joints = True
         self.nan_x = False
@@ -113,11 +118,14 @@ class FakeRobot:
             pose.position.x = math.nan if self.nan_x else self.q[0]
             pose.position.y = self.q[1]
             pose.orientation.z, pose.orientation.w = math.sin(self.q[2] / 2), math.cos(self.q[2] / 2)
+            msg.header.stamp = self.node.get_clock().now().to_msg()  # measured now, as a driver's
             self.pose_pub.publish(msg)
             self.pose_times.append(time.monotonic())
         if self.send_joints:
             legs = {"phi1": self.q[3], "phi2": self.q[4], "wheel1": math.nan}  # others ignored
-            self.joint_pub.publish(JointState(name=self.names, position=[legs[n] for n in self.names]))
+            joints = JointState(name=self.names, position=[legs[n] for n in self.names])
+            joints.header.stamp = self.node.get_clock().now().to_msg()
+            self.joint_pub.publish(joints)
 
 
 def make_node(r, *args, **params):
@@ -207,6 +215,8 @@ def test_stale_joint_states_stop_the_wheels_and_hold_the_legs():
         wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
         legs = r.listen(Float64MultiArray, LEG_TOPIC)
         diags = r.listen(DiagnosticArray, "/diagnostics")
+        sent, publish = [], node.leg_pub.publish  # every leg command with the mode it was sent in
+        node.leg_pub.publish = lambda msg: (sent.append((node.mode, np.array(msg.data))), publish(msg))
         goal(r)
         r.probe.create_publisher(JointState, "goal_legs", 10).publish(
             JointState(name=["phi1", "phi2"], position=[0.6, -0.6]))
@@ -219,7 +229,13 @@ def test_stale_joint_states_stop_the_wheels_and_hold_the_legs():
         after = cycles.since(mark)
         assert any(c.legs_age > TIMEOUT and c.pose_age <= TIMEOUT for c in after)  # legs alone
         assert_stale_exactly_when_an_input_is_old(after)
-        np.testing.assert_allclose(legs.last.data, Q0[3:5])  # held where last measured
+        # held where the leg commands since the last measurement put the legs: within one
+        # period's motion of the last target (nodes/compensation.py), and still there
+        last_target = [data for mode, data in sent if mode is Mode.TRACKING][-1]
+        holds = np.array([data for mode, data in sent if mode is Mode.STALE_INPUT])
+        assert np.all(np.abs(holds[-1] - last_target) <= node.params.dt * node.params.u_lim[4:] + 1e-9)
+        np.testing.assert_array_equal(holds[-1], legs.last.data)
+        np.testing.assert_allclose(holds[-5:], np.tile(holds[-1], (5, 1)), atol=1e-12)
         assert r.spin_until(lambda: "/joint_states" in diags.last.status[0].message
                             and "s old" in diags.last.status[0].message, 5.0)
         robot.send_joints = True
@@ -241,8 +257,8 @@ def test_nan_pose_dropped_and_commands_finite_within_rate_limits():
         r.probe.create_publisher(JointState, "goal_legs", 10).publish(legs_goal)
         assert r.spin_until(lambda: moving(wheels.last), 5.0)
         robot.nan_x = True  # every pose from now on is NaN: dropped, so the input goes stale
-        assert r.spin_until(lambda: node.mode is Mode.STALE_INPUT, 2.0)
-        assert any("/odom" in m and "pose.pose.position.x is nan" in m for m in reports)
+        assert r.spin_until(lambda: node.mode is Mode.STALE_INPUT and any(
+            "/odom" in m and "pose.pose.position.x is nan" in m for m in reports), 2.0)
         robot.nan_x = False
         assert r.spin_until(lambda: node.mode is Mode.TRACKING, 2.0)
         r.spin_for(0.5)
@@ -251,7 +267,9 @@ def test_nan_pose_dropped_and_commands_finite_within_rate_limits():
         p = np.array([m.data for m in legs.messages])
         assert np.all(np.isfinite(w)) and np.all(np.isfinite(p))
         assert np.all(np.abs(w) <= u_lim[:4] + 1e-9)
-        assert np.all(np.abs(p - Q0[3:5]) <= dt * u_lim[4:] + 1e-9)
+        # one period of leg motion beyond the leg predicted from the commands since its
+        # measurement, at most input_timeout of them (nodes/compensation.py)
+        assert np.all(np.abs(p - Q0[3:5]) <= (dt + TIMEOUT) * u_lim[4:] + 1e-9)
         assert np.any(np.abs(p - Q0[3:5]) > 1e-3)  # the legs were moving toward goal_legs
 
 
@@ -268,7 +286,8 @@ def test_joint_states_without_the_leg_names_is_reported():
 
 def test_pose_source_pose_controls_from_the_pose_topic_not_odom():
     with ros(14) as r:
-        node = make_node(r, pose_source="pose")
+        # at the measured pose (the still fake robot is not where the prediction moves it to)
+        node = make_node(r, pose_source="pose", latency_compensation=False)
         wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
         FakeRobot(r.probe, q=[0.4, -0.2, 0.5, 0.0, 0.0], names=("phi1", "phi2"), pose_topic="pose")
         FakeRobot(r.probe, q=[-1.0, 1.0, -1.0, 0.0, 0.0], pose_topic="odom")  # to be ignored
@@ -284,9 +303,9 @@ def test_pose_source_pose_controls_from_the_pose_topic_not_odom():
 
 
 def pose_arrivals(node) -> list[float]:
-    """The node's clock at every valid pose it takes (wraps inputs.take_pose)."""
-    arrivals, take = [], node.inputs.take_pose
-    node.inputs.take_pose = lambda pose, now: (arrivals.append(now), take(pose, now))
+    """The node's clock at every valid pose it takes (wraps its schedule's on_input)."""
+    arrivals, take = [], node._schedule.on_input
+    node._schedule.on_input = lambda now: (arrivals.append(now), take(now))[1]
     return arrivals
 
 
@@ -459,7 +478,8 @@ def test_static_obstacles_file_and_markers_topic(tmp_path):
     scenario = tmp_path / "scenario.yaml"
     scenario.write_text("obstacles: [{x: 0.0, y: -0.6, r: 0.2}]\n")
     with ros(17) as r:
-        node = make_node(r, obstacles_file=str(scenario))
+        # at the measured q: the still fake robot is not where the prediction moves it to
+        node = make_node(r, obstacles_file=str(scenario), latency_compensation=False)
         FakeRobot(r.probe)
         shown = r.listen(MarkerArray, "/setpoint_node/markers")
         diags = r.listen(DiagnosticArray, "/diagnostics")
@@ -535,7 +555,8 @@ def test_packaged_parameter_file_loads_and_matches_the_declared_defaults():
     for own in nodes:
         assert {name: flat[name] for name in own} == own
     # one block: a shared name means one value; scan_offset, the lidar mount, is one by design
-    assert set(nodes[0]) & set(nodes[1]) == {"scan_offset"}
+    # (and command_timeout, the robot's, which setpoint_node's prediction uses)
+    assert set(nodes[0]) & set(nodes[1]) == {"scan_offset", "command_timeout"}
     for key in set(flat) - set(nodes[0]) - set(nodes[1]):  # every core key has its own description
         assert key in ros_params.ROBOT_SPECS or key in ros_params.CONTROLLER_SPECS \
             or key in ros_params.PLANNING_SPECS or key in ros_params.UNCERTAINTY_SPECS, key

@@ -1,12 +1,36 @@
-"""setpoint_node's measured inputs: the latest base pose and leg angles with their arrival
-times (time.monotonic()), whether they are fresh enough to control from, and why not."""
+"""setpoint_node's measured inputs: the latest base pose and leg angles with the times they were
+measured (their header stamps on the node's clock, s), whether they are fresh enough to control
+from, and why not. By the stamp, not the arrival: a pose that waited in a queue or for the CPU is
+as old as its stamp says."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from mirrax_control.modes import is_fresh
+from mirrax_control.nodes.conversions import InvalidField
+
+MAX_FUTURE = 0.05  # s: a stamp further ahead of the node's clock is a clock fault, not a pose
+MAX_AGE = 10.0     # s: a stamp older than this is a clock fault (or sim time against wall time)
+
+
+def measured_at(header: Any, now: float) -> float:
+    """The time (s, node clock) of a message stamped `header.stamp`: the stamp, or `now` for an
+    unset (zero) stamp, whose age is unknown. A stamp more than MAX_FUTURE ahead of `now` or more
+    than MAX_AGE behind it raises InvalidField naming the stamp and the offset."""
+    stamp = header.stamp.sec + 1e-9 * header.stamp.nanosec
+    if stamp == 0.0:
+        return now
+    field = f"header.stamp {header.stamp.sec}.{header.stamp.nanosec:09d}"
+    if stamp > now + MAX_FUTURE:
+        raise InvalidField(f"{field} is {stamp - now:.3f} s ahead of this node's clock (at most "
+                           f"{MAX_FUTURE:g} s): clocks not synchronized, or use_sim_time differs")
+    if stamp < now - MAX_AGE:
+        raise InvalidField(f"{field} is {now - stamp:.3f} s behind this node's clock (at most "
+                           f"{MAX_AGE:g} s): clocks not synchronized, or use_sim_time differs")
+    return min(stamp, now)
 
 
 class Inputs:
@@ -29,7 +53,7 @@ class Inputs:
         self.missing = (missing, present)
 
     def fresh(self, now: float, timeout: float) -> bool:
-        """Both the pose and the legs arrived within `timeout` s of `now`."""
+        """Both the pose and the legs were measured within `timeout` s of `now`."""
         return is_fresh(now, self.pose_time, timeout) and is_fresh(now, self.legs_time, timeout)
 
     def q(self) -> np.ndarray:

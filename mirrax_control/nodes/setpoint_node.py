@@ -5,10 +5,10 @@ Each cycle (by default run by a pose's arrival, at most at rate_hz, with the rat
 watchdog; `trigger`, nodes/schedule.py): q = [x, y, yaw (odom or pose), phi1, phi2
 (joint_states)], q_goal from goal_pose and goal_legs, the world (circles and walls) from a file,
 markers, a map and a scan; u = Controller.step(...). Wheels get u[:4]; the legs get positions
-phi_cmd = phi_measured + dt * u[4:], the paper's experiment. The base is the measured angle, not
-the previous command: the command then never runs ahead of a leg that lags or is blocked (no
-wind-up) and stays within one rate-limited step of the real leg; the price is that measurement
-noise passes into the command. This node only wires ROS to the core: parameters
+phi_cmd = phi + dt * u[4:], the paper's experiment, phi and q at the cycle's time: measured,
+moved on by the commands since the stamps (compensation.py). The base is the measurement, not the
+previous command: a leg that lags or is blocked winds the command up by at most one input age of
+motion; measurement noise passes into the command. This node only wires ROS to the core: parameters
 (setpoint_params.py), inputs (inputs.py), goals (goals.py), the world's sources (world_inputs.py:
 obstacle markers, map, scan), markers (markers.py, world_markers.py) and diagnostics
 (diagnostics.py) live in their own modules. Topics, QoS, units, parameters: msg_docs/setpoint_node.md.
@@ -29,7 +29,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -49,6 +48,7 @@ from mirrax_control.modes import (
     blocking_mode,
 )
 from mirrax_control.nodes import diagnostics, markers, ros_params, world_markers
+from mirrax_control.nodes.compensation import Compensation
 from mirrax_control.nodes.conversions import (
     InvalidField,
     Throttle,
@@ -56,11 +56,12 @@ from mirrax_control.nodes.conversions import (
     joint_positions,
 )
 from mirrax_control.nodes.goals import Rejected, goal_legs, goal_pose
-from mirrax_control.nodes.inputs import Inputs
+from mirrax_control.nodes.inputs import Inputs, measured_at
 from mirrax_control.nodes.margins import Margins
 from mirrax_control.nodes.operator import OperatorInterface
 from mirrax_control.nodes.planning_adapter import PlanningAdapter
 from mirrax_control.nodes.pose_sources import SOURCES, read_pose, stamp_age
+from mirrax_control.nodes.qos import COMMANDS, LATEST, RELIABLE
 from mirrax_control.nodes.schedule import CycleSchedule
 from mirrax_control.nodes.setpoint_params import NODE_PARAMETERS, check_u_lim, validate
 from mirrax_control.nodes.world_inputs import WorldInputs
@@ -72,7 +73,6 @@ from mirrax_control.world.clearance import clearance
 
 WHEEL_TOPIC = "wheel_velocity_controller/commands"
 LEG_TOPIC = "leg_position_controller/commands"
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class SetpointNode(Node):
@@ -84,7 +84,8 @@ class SetpointNode(Node):
         self._values = ros_params.declare(self, defaults, specs)
         self.model, self.params, static, self._ports = validate(self._values)
         self.margins = Margins(self.model, UncertaintyParams.from_params(self._values),
-                               lambda params: Controller(self.model, params, ports=self._ports))
+                               lambda params: Controller(self.model, params, ports=self._ports,
+                                                         held=self._values["hold_safe"]))
         self.controller = self.margins.build(self.margins.apply(self.params))
         self._frame = self._values["world_frame"]
         self._names = list(self._values["joint_names"])
@@ -114,18 +115,18 @@ class SetpointNode(Node):
         # joint_states first: the executor takes ready subscriptions in creation order, so a
         # pose-triggered cycle sees the legs that arrived with it
         self._joint_sub = self.create_subscription(JointState, "joint_states", self._on_joints,
-                                                   qos_profile_sensor_data)
+                                                   LATEST)
         source = self._values["pose_source"]
-        self._pose_sub = self.create_subscription(SOURCES[source], source, self._on_pose,
-                                                  qos_profile_sensor_data)
+        self._pose_sub = self.create_subscription(SOURCES[source], source, self._on_pose, LATEST)
         self.inputs = Inputs(self._pose_sub.topic_name, self._joint_sub.topic_name)
+        self.compensation = Compensation(self.model, self.inputs, self._values)
         self.world_inputs = WorldInputs(self, self.model, self._values, static,
                                         lambda *report: self._report(*report))  # as the node's own
         self.world = self.world_inputs.world
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, RELIABLE)
         self.create_subscription(JointState, "goal_legs", self._on_goal_legs, RELIABLE)
-        self.wheel_pub = self.create_publisher(Float64MultiArray, WHEEL_TOPIC, RELIABLE)
-        self.leg_pub = self.create_publisher(Float64MultiArray, LEG_TOPIC, RELIABLE)
+        self.wheel_pub = self.create_publisher(Float64MultiArray, WHEEL_TOPIC, COMMANDS)
+        self.leg_pub = self.create_publisher(Float64MultiArray, LEG_TOPIC, COMMANDS)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
         self.marker_pub = self.create_publisher(MarkerArray, "~/markers", RELIABLE)
         self.operator = OperatorInterface(self, self.publish_safe, self._drop_goal)
@@ -173,6 +174,10 @@ class SetpointNode(Node):
         else:
             self.get_logger().error(message)
 
+    def _seconds(self) -> float:
+        """The node's clock (s), that of the stamps."""
+        return 1e-9 * self.get_clock().now().nanoseconds
+
     def _age(self, header: Any) -> float:
         return stamp_age(self.get_clock().now().nanoseconds, header, self._values["input_timeout"])
 
@@ -184,12 +189,12 @@ class SetpointNode(Node):
                          f"'{self._frame}' (world_frame)", "warn")
             return
         try:
-            reading = read_pose(msg)
+            reading, stamp = read_pose(msg), measured_at(msg.header, self._seconds())
         except InvalidField as exc:
             self._report(topic + ":invalid", f"{topic}: dropped a message: {exc}")
             return
         now = time.monotonic()
-        self.inputs.take_pose(reading.pose, now)
+        self.inputs.take_pose(reading.pose, stamp)
         self.margins.take_pose(now, reading.covariance, self._age(msg.header))
         if self.inputs.legs is not None:
             self.world_inputs.take_pose(msg.header.stamp, np.concatenate([reading.pose, self.inputs.legs]))
@@ -202,6 +207,7 @@ class SetpointNode(Node):
         topic = self._joint_sub.topic_name
         try:
             values, missing = joint_positions(msg, self._names)
+            stamp = measured_at(msg.header, self._seconds())
         except InvalidField as exc:
             self._report(topic + ":invalid", f"{topic}: dropped a message: {exc}")
             return
@@ -210,7 +216,7 @@ class SetpointNode(Node):
             self._report(topic + ":missing", f"{topic}: no position for joints "
                          f"{', '.join(missing)} (message has {', '.join(msg.name) or 'none'})", "warn")
             return
-        self.inputs.take_legs(values, time.monotonic())
+        self.inputs.take_legs(values, stamp)
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
         try:
@@ -266,12 +272,12 @@ class SetpointNode(Node):
         self.cycles_by[source] += 1
         self.world.expire(now)
         obstacles, walls = self.world.circles(), self.world.walls()
-        timeout = self._values["input_timeout"]
-        mode = blocking_mode(self.inputs.fresh(now, timeout), self._goal_pose is not None,
+        timeout, clock = self._values["input_timeout"], self._seconds()
+        mode = blocking_mode(self.inputs.fresh(clock, timeout), self._goal_pose is not None,
                              self.operator.stopped)
         self.result = None
         if mode is None:
-            q = self.inputs.q()
+            q = self.compensation.q(clock)
             q_goal = np.concatenate([self._goal_pose, self._goal_legs])
             target = q_goal if self.planning is None else self.planning.setpoint(q, now, obstacles, walls)
             if target is None:  # the planner's first plan not there yet, or the goal refused
@@ -290,18 +296,20 @@ class SetpointNode(Node):
                                                            if a.startswith("balance"))}.get(mode, "")
         elif mode not in (Mode.PLANNING, Mode.GOAL_REFUSED):  # those have their detail
             self.logic.reset()
-            self.detail = (self.inputs.stale_detail(now, timeout) if mode is Mode.STALE_INPUT
+            self.detail = (self.inputs.stale_detail(clock, timeout) if mode is Mode.STALE_INPUT
                            else self.operator.detail if mode is Mode.STOPPED
                            else "no goal yet: publish one on goal_pose")
         self.mode = mode
         if mode in SAFE_MODES:
-            self.publish_safe()
+            self.publish_safe(clock)
         else:
             u = self._within_hardware(self.result.u)
+            legs = q[3:5] + self._dt * u[4:]
             self.wheel_pub.publish(float_array_msg(u[:4]))
-            self.leg_pub.publish(float_array_msg(self.inputs.legs + self._dt * u[4:]))
+            self.leg_pub.publish(float_array_msg(legs))
+            self.compensation.sent(clock, u[:4], legs, u[4:])
         if self.inputs.pose_time is not None:
-            self._windows["latency"].add(time.monotonic() - self.inputs.pose_time)
+            self._windows["latency"].add(self._seconds() - self.inputs.pose_time)
         self._publish_status(now, obstacles)
 
     def _within_hardware(self, u: np.ndarray) -> np.ndarray:
@@ -310,11 +318,14 @@ class SetpointNode(Node):
         ratio = float(np.max(np.abs(u) / self._u_lim_max))
         return u / ratio if ratio > 1.0 else u
 
-    def publish_safe(self) -> None:
-        """Wheels zero; legs held at their measured position (no leg command if never measured)."""
+    def publish_safe(self, clock: float | None = None) -> None:
+        """Wheels zero; legs held where they are (no leg command if never measured)."""
+        clock = self._seconds() if clock is None else clock
+        legs = self.compensation.legs(clock)
         self.wheel_pub.publish(float_array_msg(np.zeros(4)))
-        if self.inputs.legs is not None:
-            self.leg_pub.publish(float_array_msg(self.inputs.legs))
+        if legs is not None:
+            self.leg_pub.publish(float_array_msg(legs))
+        self.compensation.sent(clock, np.zeros(4), legs)
 
     # -- diagnostics and markers -------------------------------------------------------------
 
@@ -357,7 +368,8 @@ class SetpointNode(Node):
             values.update(diagnostics.goal_values(q, q_goal))
         if self.result is not None:
             values.update(diagnostics.step_values(self.result, self.controller))
-        values.update(self.inputs.ages(now))
+        values.update(self.inputs.ages(self._seconds()))
+        values.update(self.compensation.values())
         values.update(self.operator.values())
         if self.planning is not None:
             values.update(self.planning.values())

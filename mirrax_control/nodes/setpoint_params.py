@@ -29,6 +29,16 @@ NODE_PARAMETERS: dict[str, tuple[Any, Spec]] = {
                                           "a watchdog) | timer (the rate_hz timer)")),
     "input_timeout": (0.25, Spec("pose or joint_states older than this (s): safe command",
                                  0.01, 10.0)),
+    "latency_compensation": (True, Spec("solve at q predicted to the cycle's time: the measurement "
+                                        "moved on by the commands sent since its stamp "
+                                        "(nodes/compensation.py); false: at the measured q")),
+    "hold_safe": (True, Spec("the collision, wall and balance rows also for the command held "
+                             "past its period (the next one late: legs stopped at their targets, "
+                             "wheels on; constraints/held.py); false: the paper's QP",
+                             read_only=True)),
+    "command_timeout": (0.2, Spec("the robot's command timeout (s; driver_node's, "
+                                  "mock_driver_node's): the prediction stops the wheels of an older "
+                                  "command and holds the legs", 0.01, 10.0)),
     "pose_source": ("odom", Spec("where the base pose comes from (also the topic name)", read_only=True,
                                  constraints="odom (nav_msgs/Odometry) | pose (PoseStamped) | "
                                              "pose_cov (PoseWithCovarianceStamped, e.g. amcl_pose)")),

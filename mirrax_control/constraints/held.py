@@ -1,0 +1,58 @@
+"""Held rows: the safety rows (collision, walls, balance) also for the command held past its period.
+
+Over ROS the legs are position-commanded one period ahead (phi_cmd = phi + dt u_phi) and the
+wheels velocity-commanded until the next command. When the next command is late (a busy
+machine) the legs stop at their targets after dt while the wheels turn on at the rates that
+were to carry the legs' motion too, and the base moves at the least-squares rate of the wheels
+with the legs still (kinematics.actuated_rate): with A_b the base columns of the wheel rows A_w
+of Eq. (1),
+
+    q_dot_held = M v,   M = [A_b^+ A_w; 0],   i.e. base  v_b + A_b^+ A_phi v_phi,  legs 0.
+
+Each safety row lower <= G v <= upper (Eq. 6: dh/dq v <= -eta h) is repeated as G M v within
+the same bounds, so that h_dot <= -eta h holds both while the legs move and after they stop:
+the command is safe for as long as it is held (up to the robot's command timeout, which stops
+the wheels). A leg-only row (balance: h_b depends on phi alone) gives G M = 0, always met.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mirrax_control.constraints import ChainedLabels, Rows
+from mirrax_control.kinematics import KinematicState
+
+FAMILIES = ("collision", "walls", "balance")  # the rows repeated; joint and rate rows are not
+
+
+class HeldLabels(Sequence[str]):
+    """'held:' + the label of each repeated row, named when asked for."""
+
+    def __init__(self, labels: Sequence[str]) -> None:
+        self._labels = labels
+
+    def __len__(self) -> int:
+        return len(self._labels)
+
+    def __getitem__(self, k: int) -> str:  # type: ignore[override]  # no slices
+        return "held:" + self._labels[k]
+
+
+def held_rate_map(state: KinematicState) -> np.ndarray:
+    """M (5, 5): the rate q_dot_held = M v of the command u = A v once the legs have stopped."""
+    wheels = state.a[:4]
+    m = np.zeros((5, 5))
+    m[:3] = np.linalg.pinv(wheels[:, :3]) @ wheels
+    return m
+
+
+def held_rows(state: KinematicState, rows: Sequence[Rows]) -> Rows:
+    """The rows of `rows` (the safety families') for the held rate M v, in one block."""
+    if not rows:
+        return Rows.empty()
+    g, lower, upper, h, labels = (np.concatenate(part) if k < 4 else part
+                                  for k, part in enumerate(zip(*rows)))
+    if not len(g):
+        return Rows.empty()
+    return Rows(g @ held_rate_map(state), lower, upper, h, HeldLabels(ChainedLabels(labels)))

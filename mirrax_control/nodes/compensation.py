@@ -1,0 +1,62 @@
+"""setpoint_node's latency compensation (mirrax_control/latency/): the commands it publishes,
+logged with the node's clock, and the controller's q predicted from the latest inputs to the
+cycle's time. Off (`latency_compensation: false`) q is the measurement, as in the paper."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mirrax_control.latency.commands import CommandLog
+from mirrax_control.latency.predict import predict
+from mirrax_control.model import RobotModel
+from mirrax_control.nodes.inputs import Inputs
+
+KEEP = 20.0  # s of commands kept: more than input_timeout's range (at most 10 s)
+
+
+class Compensation:
+    def __init__(self, model: RobotModel, inputs: Inputs, values: dict[str, Any]) -> None:
+        """`values`: the node's parameters (latency_compensation, command_timeout, input_timeout),
+        read at every use, so that a change at run time applies."""
+        self.model, self.inputs, self._values = model, inputs, values
+        self.log = CommandLog(keep=KEEP)
+        self.shift = np.zeros(5)  # the last prediction minus its measurement
+
+    @property
+    def enable(self) -> bool:
+        return bool(self._values["latency_compensation"])
+
+    def q(self, now: float) -> np.ndarray:
+        """q at `now` (both inputs present): the measurement moved forward by the commands since
+        its stamps, at most input_timeout past the older stamp; the measurement itself when off
+        or when the prediction is not finite."""
+        inputs, measured = self.inputs, self.inputs.q()
+        if not self.enable:
+            return measured
+        until = min(now, min(inputs.pose_time, inputs.legs_time) + self._values["input_timeout"])
+        q = predict(self.model, self.log, inputs.pose, inputs.pose_time, inputs.legs,
+                    inputs.legs_time, until, self._values["command_timeout"])
+        if not np.all(np.isfinite(q)):
+            return measured
+        self.shift = q - measured
+        return q
+
+    def legs(self, now: float) -> np.ndarray | None:
+        """The legs where they are at `now` (None before any joint_states): the safe command's
+        hold position."""
+        if self.inputs.legs is None:
+            return None
+        if self.inputs.pose is None or not self.enable:
+            return self.inputs.legs
+        return self.q(now)[3:5]
+
+    def sent(self, now: float, wheels: np.ndarray, leg_target: np.ndarray | None,
+             leg_rate: np.ndarray | None = None) -> None:
+        self.log.add(now, wheels, leg_target, leg_rate)
+
+    def values(self) -> dict[str, Any]:
+        """For /diagnostics."""
+        return {"latency_compensation": self.enable,
+                "prediction_shift_xy_m": float(np.hypot(*self.shift[:2])),
+                "prediction_shift_legs_rad": float(np.max(np.abs(self.shift[3:5])))}
