@@ -42,18 +42,21 @@ class Compensation:
         self.shift = q - measured
         return q
 
-    def legs(self, now: float) -> np.ndarray | None:
-        """The legs where they are at `now` (None before any joint_states): the safe command's
-        hold position."""
-        if self.inputs.legs is None:
-            return None
-        if self.inputs.pose is None or not self.enable:
-            return self.inputs.legs
-        return self.q(now)[3:5]
+    def command(self, now: float, q: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+        """The leg command phi + dt u[4:] from the q the step was solved at; u is logged as sent
+        at `now`."""
+        legs = q[3:5] + dt * u[4:]
+        self.log.add(now, u[:4], legs, u[4:])
+        return legs
 
-    def sent(self, now: float, wheels: np.ndarray, leg_target: np.ndarray | None,
-             leg_rate: np.ndarray | None = None) -> None:
-        self.log.add(now, wheels, leg_target, leg_rate)
+    def hold(self, now: float) -> np.ndarray | None:
+        """The safe command's legs, where they are at `now` (None before any joint_states), logged
+        with the wheels zero."""
+        legs = self.inputs.legs
+        if legs is not None and self.inputs.pose is not None and self.enable:
+            legs = self.q(now)[3:5]
+        self.log.add(now, np.zeros(4), legs)
+        return legs
 
     def values(self) -> dict[str, Any]:
         """For /diagnostics."""

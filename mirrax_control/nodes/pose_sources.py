@@ -1,6 +1,6 @@
 """The pose topics of setpoint_node (`pose_source`, also the topic name) and what it reads from
-each: the 2-D pose, its covariance where the message has one (None: none, or all zero, ROS's
-"unknown") and the age of the measurement by its stamp."""
+each: the 2-D pose and its covariance where the message has one (None: none, or all zero, ROS's
+"unknown"); its stamp is read by inputs.measured_at."""
 from __future__ import annotations
 
 from typing import Any, NamedTuple
@@ -26,10 +26,3 @@ def read_pose(msg: Any) -> PoseReading:
     return PoseReading(pose2d(msg.pose.pose, "pose.pose"),
                        pose_covariance(msg.pose.covariance, "pose.covariance"))
 
-
-def stamp_age(now_ns: int, header: Any, limit: float) -> float:
-    """now - header.stamp (s) within [0, limit]; 0 for an unset stamp (its age is unknown)."""
-    stamp = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-    if stamp == 0:
-        return 0.0
-    return min(max(1e-9 * (now_ns - stamp), 0.0), limit)

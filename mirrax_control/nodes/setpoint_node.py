@@ -5,10 +5,9 @@ Each cycle (by default run by a pose's arrival, at most at rate_hz, with the rat
 watchdog; `trigger`, nodes/schedule.py): q = [x, y, yaw (odom or pose), phi1, phi2
 (joint_states)], q_goal from goal_pose and goal_legs, the world (circles and walls) from a file,
 markers, a map and a scan; u = Controller.step(...). Wheels get u[:4]; the legs get positions
-phi_cmd = phi + dt * u[4:], the paper's experiment, phi and q at the cycle's time: measured,
-moved on by the commands since the stamps (compensation.py). The base is the measurement, not the
-previous command: a leg that lags or is blocked winds the command up by at most one input age of
-motion; measurement noise passes into the command. This node only wires ROS to the core: parameters
+phi_cmd = phi + dt * u[4:] (the paper's experiment), q the measurement moved on to now by the
+commands since its stamps (compensation.py), not the previous command: a blocked leg winds the
+command up by at most an input age of motion. This node only wires ROS to the core: parameters
 (setpoint_params.py), inputs (inputs.py), goals (goals.py), the world's sources (world_inputs.py:
 obstacle markers, map, scan), markers (markers.py, world_markers.py) and diagnostics
 (diagnostics.py) live in their own modules. Topics, QoS, units, parameters: msg_docs/setpoint_node.md.
@@ -60,7 +59,7 @@ from mirrax_control.nodes.inputs import Inputs, measured_at
 from mirrax_control.nodes.margins import Margins
 from mirrax_control.nodes.operator import OperatorInterface
 from mirrax_control.nodes.planning_adapter import PlanningAdapter
-from mirrax_control.nodes.pose_sources import SOURCES, read_pose, stamp_age
+from mirrax_control.nodes.pose_sources import SOURCES, read_pose
 from mirrax_control.nodes.qos import COMMANDS, LATEST, RELIABLE
 from mirrax_control.nodes.schedule import CycleSchedule
 from mirrax_control.nodes.setpoint_params import NODE_PARAMETERS, check_u_lim, validate
@@ -114,8 +113,7 @@ class SetpointNode(Node):
 
         # joint_states first: the executor takes ready subscriptions in creation order, so a
         # pose-triggered cycle sees the legs that arrived with it
-        self._joint_sub = self.create_subscription(JointState, "joint_states", self._on_joints,
-                                                   LATEST)
+        self._joint_sub = self.create_subscription(JointState, "joint_states", self._on_joints, LATEST)
         source = self._values["pose_source"]
         self._pose_sub = self.create_subscription(SOURCES[source], source, self._on_pose, LATEST)
         self.inputs = Inputs(self._pose_sub.topic_name, self._joint_sub.topic_name)
@@ -174,12 +172,8 @@ class SetpointNode(Node):
         else:
             self.get_logger().error(message)
 
-    def _seconds(self) -> float:
-        """The node's clock (s), that of the stamps."""
+    def _seconds(self) -> float:  # the node's clock (s), that of the stamps
         return 1e-9 * self.get_clock().now().nanoseconds
-
-    def _age(self, header: Any) -> float:
-        return stamp_age(self.get_clock().now().nanoseconds, header, self._values["input_timeout"])
 
     def _on_pose(self, msg: Any) -> None:
         """Odometry, PoseStamped or PoseWithCovarianceStamped (pose_sources.py)."""
@@ -195,7 +189,7 @@ class SetpointNode(Node):
             return
         now = time.monotonic()
         self.inputs.take_pose(reading.pose, stamp)
-        self.margins.take_pose(now, reading.covariance, self._age(msg.header))
+        self.margins.take_pose(now, reading.covariance, min(self._seconds() - stamp, self._values["input_timeout"]))
         if self.inputs.legs is not None:
             self.world_inputs.take_pose(msg.header.stamp, np.concatenate([reading.pose, self.inputs.legs]))
         if self._trigger == "input":
@@ -301,13 +295,11 @@ class SetpointNode(Node):
                            else "no goal yet: publish one on goal_pose")
         self.mode = mode
         if mode in SAFE_MODES:
-            self.publish_safe(clock)
+            self.publish_safe()
         else:
             u = self._within_hardware(self.result.u)
-            legs = q[3:5] + self._dt * u[4:]
             self.wheel_pub.publish(float_array_msg(u[:4]))
-            self.leg_pub.publish(float_array_msg(legs))
-            self.compensation.sent(clock, u[:4], legs, u[4:])
+            self.leg_pub.publish(float_array_msg(self.compensation.command(clock, q, u, self._dt)))
         if self.inputs.pose_time is not None:
             self._windows["latency"].add(self._seconds() - self.inputs.pose_time)
         self._publish_status(now, obstacles)
@@ -318,14 +310,12 @@ class SetpointNode(Node):
         ratio = float(np.max(np.abs(u) / self._u_lim_max))
         return u / ratio if ratio > 1.0 else u
 
-    def publish_safe(self, clock: float | None = None) -> None:
+    def publish_safe(self) -> None:
         """Wheels zero; legs held where they are (no leg command if never measured)."""
-        clock = self._seconds() if clock is None else clock
-        legs = self.compensation.legs(clock)
+        legs = self.compensation.hold(self._seconds())
         self.wheel_pub.publish(float_array_msg(np.zeros(4)))
         if legs is not None:
             self.leg_pub.publish(float_array_msg(legs))
-        self.compensation.sent(clock, np.zeros(4), legs)
 
     # -- diagnostics and markers -------------------------------------------------------------
 
@@ -368,8 +358,7 @@ class SetpointNode(Node):
             values.update(diagnostics.goal_values(q, q_goal))
         if self.result is not None:
             values.update(diagnostics.step_values(self.result, self.controller))
-        values.update(self.inputs.ages(self._seconds()))
-        values.update(self.compensation.values())
+        values.update(**self.inputs.ages(self._seconds()), **self.compensation.values())
         values.update(self.operator.values())
         if self.planning is not None:
             values.update(self.planning.values())
@@ -382,7 +371,6 @@ class SetpointNode(Node):
                                          message, values, stamp)
         array.status.append(self.world_inputs.status(f"{self.get_name()}: world", stamp))
         return array
-
 
     def destroy_node(self) -> None:
         if self.planning is not None:
