@@ -187,9 +187,9 @@ class SetpointNode(Node):
         except InvalidField as exc:
             self._report(topic + ":invalid", f"{topic}: dropped a message: {exc}")
             return
-        now = time.monotonic()
+        now, age = time.monotonic(), min(self._seconds() - stamp, self._values["input_timeout"])
         self.inputs.take_pose(reading.pose, stamp)
-        self.margins.take_pose(now, reading.covariance, min(self._seconds() - stamp, self._values["input_timeout"]))
+        self.margins.take_pose(now, reading.covariance, age, self.compensation.enable)
         if self.inputs.legs is not None:
             self.world_inputs.take_pose(msg.header.stamp, np.concatenate([reading.pose, self.inputs.legs]))
         if self._trigger == "input":
