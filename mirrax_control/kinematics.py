@@ -79,7 +79,8 @@ def actuated_rate(model: RobotModel, q: np.ndarray, wheels: np.ndarray, legs: np
     u = [wheels, legs] it is configuration_rate(model, q, u); for an infeasible one (the legs
     stopped at their target while the wheels turn on) the legs keep their rates, as servos do."""
     a = actuation_matrix(model, q)
-    base = np.linalg.lstsq(a[:4, :3], wheels - a[:4, 3:5] @ legs, rcond=None)[0]
+    wheel_base = a[:4, :3]  # full column rank: the normal equations (a fifth of lstsq's cost)
+    base = np.linalg.solve(wheel_base.T @ wheel_base, wheel_base.T @ (wheels - a[:4, 3:5] @ legs))
     return np.concatenate([base, legs])
 
 

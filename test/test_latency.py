@@ -51,7 +51,8 @@ def test_a_turning_base_follows_the_arc_of_its_body_twist():
     log.add(0.0, wheels_for([v, 0, omega, 0, 0]), LEGS)
     q = predict(MODEL, log, Q0[:3], 0.0, LEGS, 0.0, until=t, timeout=1.0)
     arc = [v / omega * math.sin(omega * t), v / omega * (1 - math.cos(omega * t)), omega * t]
-    np.testing.assert_allclose(q[:3], arc, atol=1e-7)  # midpoint rule, 20 ms steps
+    # the midpoint rule in steps of h = 50 ms errs by about v omega^2 h^2 t / 12 = 7.5e-7 m
+    np.testing.assert_allclose(q[:3], arc, atol=2e-6)
     np.testing.assert_allclose(q[3:], LEGS, atol=1e-12)
 
 

@@ -183,7 +183,7 @@ def test_only_the_newest_command_is_taken_and_an_old_one_does_not_drive():
         assert taken == [[0.05] * 4]
         assert r.spin_until(lambda: not np.any(mock.q_dot), 5.0)  # it timed out: standing
         # a command that waited longer than command_timeout before the mock took it
-        q, mark = mock.q.copy(), len(taken)
+        q, mark, before = mock.q.copy(), len(taken), len(ticks)
         pub.publish(Float64MultiArray(data=[1.0] * 4))
         time.sleep(TIMEOUT + 0.1)  # nothing spins: the command ages in the mock's reader
         assert r.spin_until(lambda: len(taken) > mark, 5.0)
@@ -192,6 +192,10 @@ def test_only_the_newest_command_is_taken_and_an_old_one_does_not_drive():
         assert taken[-1] == [1.0] * 4
         np.testing.assert_array_equal(mock.q, q)
         assert np.all(np.array(ticks.command_age[n:]) > TIMEOUT)
+        # the stall (0.3 s, 15 periods) is integrated: steps of at most a period, without a gap
+        now, dt = np.array(ticks.now[before - 1:]), np.array(ticks.dt[before:])
+        np.testing.assert_allclose(np.diff(now), dt, rtol=0, atol=1e-9)
+        assert dt.max() <= PERIOD + 1e-12
 
 
 def test_bad_commands_dropped_and_docs_examples_work():

@@ -20,7 +20,7 @@ from mirrax_control.kinematics import actuated_rate
 from mirrax_control.latency.commands import Command, CommandLog
 from mirrax_control.model import RobotModel
 
-MAX_STEP = 0.02  # s
+MAX_STEP = 0.05  # s: a control period (the midpoint rule errs by ~v omega^2 h^2 t / 12 < 1 um)
 
 
 def leg_rates(command: Command | None, phi: np.ndarray, h: float, fresh: bool) -> np.ndarray:
