@@ -83,7 +83,7 @@
       # distance (controller.collision_margin) and to d_b so that the true robot keeps clear of
       # what its estimate keeps clear of. Off in the paper's scenarios (mirrax-demo, mirrax-sim).
       enable: true
-      confidence: 3.0                      # k: sigmas of the estimate's error covered
+      confidence: 4.0                      # k: sigmas of the estimate's error covered (README: why 4)
       sigma_xy: 0.0                        # m: std of x, y when the pose has no covariance
       sigma_theta: 0.0                     # rad: std of yaw when the pose has no covariance
       sigma_legs: 0.0                      # rad: std of the measured leg angles

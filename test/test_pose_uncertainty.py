@@ -132,7 +132,8 @@ def test_setpoint_node_margins_from_the_pose_covariance(tmp_path):
         assert r.spin_until(lambda: node.cycles > 20 and node.margins.collision > 0.0, 20.0)
         g = node.params.eta_collision * node.params.dt
         sigma = sigmas[worst]
-        expected = quantized(3.0 * math.sqrt(g / (2.0 - g)) * sigma)
+        assert node.margins.unc.confidence == 4.0  # the packaged k
+        expected = quantized(4.0 * math.sqrt(g / (2.0 - g)) * sigma)
         assert node.margins.collision == pytest.approx(expected)
         assert node.controller.params.collision_margin == pytest.approx(base + expected)
         assert node.params.collision_margin == base  # the configured one, as set

@@ -16,11 +16,13 @@ from __future__ import annotations
 import argparse
 import math
 from collections import deque
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from mirrax_control.bench.ros_noise import LEVELS, task_list
+from mirrax_control.config import read_parameters
 from mirrax_control.kinematics import evaluate
 from mirrax_control.model import load_model
 from mirrax_control.nodes.margins import Margins
@@ -42,8 +44,8 @@ def run(scenario: Scenario, level: tuple[float, float, float], margins: bool, ex
     margins' terms (max over the cycles of each term's largest over the pairs that count)."""
     noise, latency, slip = level
     model, params = load_model(), load_params()
-    unc = UncertaintyParams(enable=margins, confidence=3.0, sigma_xy=0.0, sigma_theta=0.0,
-                            sigma_legs=0.0, correlation_time=0.0, slip=slip)
+    unc = replace(UncertaintyParams.from_params(read_parameters()), enable=margins,
+                  correlation_time=0.0, slip=slip)  # as the bench's -p overrides
     keeper = Margins(model, unc)
     controller = keeper.build(keeper.apply(params))
     rng = np.random.default_rng(seed)
