@@ -29,7 +29,8 @@ def test_port_from_the_obstacles_file_holds_the_straight_robot(tmp_path):
         values = diag_values(diags.last)
         world = next(s for s in diags.last.status if s.name.endswith(": world"))
         assert {kv.key: kv.value for kv in world.values}["walls"] == "4"  # tube sides, facility wall
-        assert abs(float(values["min_clearance"]) - 0.005) < 1e-6
+        # 5 mm each side; 0.1 mm for the pose the node predicts to its cycle's time (it moves)
+        assert abs(float(values["min_clearance"]) - 0.005) < 1e-4
         # Held by the tube, h_b - R = d_b - R_max < 0: the balance row is not at its bound (without
         # the relaxation h_b = d_b > 0, and its row binds, demanding dh_b/dt <= -eta_b d_b).
         recent = [diag_values(m).get("active") for m in diags.messages[-5:]]

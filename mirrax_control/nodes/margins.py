@@ -29,6 +29,7 @@ from mirrax_control.uncertainty import (
     collision_terms,
     delay_ok,
 )
+from mirrax_control.world.model import Walls
 
 QUANTUM = 0.0005  # m
 WINDOW = 1.0      # s
@@ -89,6 +90,7 @@ class Margins:
         self.delay_ok = delay_ok(base.eta_collision, age + base.dt)
         state = evaluate(self.model, q)
         obstacles, walls = (tuple(world) + (None, None))[:2]
+        walls = walls.walls if isinstance(walls, Walls) else walls  # setpoint_node's: the index
         terms = collision_terms(self.model, base, self.unc, state, self.covariance, age, rates,
                                 Pairs.of(self.model, base, state, obstacles, walls), self.predicted)
         return (quantized(terms.margin), quantized(balance_margin(self.model, base, self.unc, rates))), terms
