@@ -26,7 +26,7 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -44,6 +44,7 @@ from mirrax_control.dynamixel.units import JointScale
 from mirrax_control.model import load_model
 from mirrax_control.nodes.driver_commands import Commands, command_problem
 from mirrax_control.nodes.driver_lifecycle import DriverLifecycle
+from mirrax_control.nodes.qos import COMMANDS, RELIABLE, published_at
 from mirrax_control.odometry import WheelOdometry, encoder_rates
 
 WHEEL_TOPIC = "wheel_velocity_controller/commands"
@@ -133,12 +134,12 @@ class DriverNode(DriverLifecycle):
         self._next_recover = self._next_diag = 0.0
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        reliable = QoSProfile(depth=10)
-        self.create_subscription(Float64MultiArray, WHEEL_TOPIC, self._on_wheel_command, reliable)
-        self.create_subscription(Float64MultiArray, LEG_TOPIC, self._on_leg_command, reliable)
+        # keep last 1: a backlog of old commands is never executed one by one (nodes/qos.py)
+        self.create_subscription(Float64MultiArray, WHEEL_TOPIC, self._on_wheel_command, COMMANDS)
+        self.create_subscription(Float64MultiArray, LEG_TOPIC, self._on_leg_command, COMMANDS)
         self.joint_pub = self.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
         self.odom_pub = self.create_publisher(Odometry, "odom", qos_profile_sensor_data)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
 
     # --- configuration ---------------------------------------------------------------------
     def _chain_config(self, p: dict[str, Any], gears: list[float]) -> ChainConfig:
@@ -224,14 +225,14 @@ class DriverNode(DriverLifecycle):
             return None
         return np.array(msg.data, dtype=float)
 
-    def _on_wheel_command(self, msg: Float64MultiArray) -> None:
+    def _on_wheel_command(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         values = self._checked(msg, WHEEL_TOPIC, "omega1..omega4 in rad/s", 4)
-        if values is not None:
-            self.commands.take_wheels(values, time.monotonic())
+        if values is not None:  # aged since it was published (command_timeout)
+            self.commands.take_wheels(values, published_at(self, info))
 
-    def _on_leg_command(self, msg: Float64MultiArray) -> None:
+    def _on_leg_command(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         values = self._checked(msg, LEG_TOPIC, "phi1, phi2 in rad", 2)
-        if values is not None and self.commands.take_legs(values, time.monotonic()):
+        if values is not None and self.commands.take_legs(values, published_at(self, info)):
             cfg = self.chain.cfg
             self.get_logger().warning(f"{LEG_TOPIC}: {values.tolist()} clamped to the limits "
                                       f"{cfg.leg_min}..{cfg.leg_max}", throttle_duration_sec=1.0)

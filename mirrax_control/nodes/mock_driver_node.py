@@ -48,7 +48,7 @@ from mirrax_control.nodes.conversions import (
     float_array_msg,
     quaternion_from_yaw,
 )
-from mirrax_control.nodes.qos import COMMANDS, RELIABLE
+from mirrax_control.nodes.qos import COMMANDS, RELIABLE, published_at
 from mirrax_control.nodes.ros_params import Spec
 from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC
 from mirrax_control.odometry import WheelOdometry
@@ -128,25 +128,17 @@ class MockDriverNode(Node):
                 self.get_logger().error(f"{topic}: dropped a command: {exc}")
             return None
 
-    def _sent(self, info: dict[str, int]) -> float:
-        """When a command arriving now was published, on time.monotonic(): now less its age by
-        the DDS source timestamp (the same system clock here; 0 when the stamp is missing or
-        ahead)."""
-        now = time.monotonic()
-        age = 1e-9 * (self.get_clock().now().nanoseconds - info.get("source_timestamp", 0))
-        return now - age if 0.0 <= age <= 1.0 else now
-
     def _on_wheels(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         cmd = self._command(msg, 4, WHEEL_TOPIC)
         if cmd is not None:
             self._advance(time.monotonic())  # the previous command up to now
-            self._wheel_cmd, self._wheel_time = cmd, self._sent(info)
+            self._wheel_cmd, self._wheel_time = cmd, published_at(self, info)
 
     def _on_legs(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         cmd = self._command(msg, 2, LEG_TOPIC)
         if cmd is not None:
             self._advance(time.monotonic())
-            self._leg_cmd, self._leg_time = cmd, self._sent(info)
+            self._leg_cmd, self._leg_time = cmd, published_at(self, info)
 
     def _advance(self, now: float) -> None:
         """Integrate the robot from where it is up to `now`, in steps of at most a period."""
