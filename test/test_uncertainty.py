@@ -9,6 +9,7 @@ from core_helpers import FLAT, MODEL, PARAMS, q_of
 from mirrax_control.config import ConfigError
 from mirrax_control.constraints import balance_value
 from mirrax_control.kinematics import evaluate
+from mirrax_control.nodes.margins import Margins, quantized
 from mirrax_control.nodes.mock_driver_node import true_rate
 from mirrax_control.uncertainty import (
     STILL,
@@ -31,6 +32,8 @@ from mirrax_control.uncertainty import (
     q_covariance,
     slip_margins,
 )
+from mirrax_control.world.index import SegmentIndex
+from mirrax_control.world.model import Walls
 
 UNC = UncertaintyParams(enable=True, confidence=3.0, sigma_xy=0.0, sigma_theta=0.0,
                         sigma_legs=0.0, correlation_time=0.0, slip=0.0)
@@ -310,3 +313,24 @@ def test_only_near_pairs_count():
     terms = collision_terms(MODEL, PARAMS, unc, state, None, 0.0, STILL, close)
     assert terms.margin == pytest.approx(3.0 * math.sqrt(0.025 / 1.975) * 0.01)  # sigma_i = sigma_xy
     assert terms.near[:, 0].any() and not terms.near[:, 0].all()
+
+
+def test_margins_count_a_wall_of_setpoint_nodes_walls_index():
+    """nodes/margins.Margins.step with the node's world (obstacles, world.model.Walls): a wall
+    1 cm from the base circle at x_b = 0.2 (the robot still, at its goal) is a near pair, and the
+    margin is that circle's noise term, k sqrt(g / (2 - g)) sigma_xy (white, no yaw)."""
+    unc = UncertaintyParams(True, 3.0, 0.01, 0.0, 0.0, 0.0, 0.0)
+    keeper = Margins(MODEL, unc)
+    q = np.zeros(5)
+    wall = np.array([[0.2 + 0.07 + 0.01 + 0.005, -0.3, 0.2 + 0.07 + 0.01 + 0.005, 0.0, 0.005]])
+    walls = Walls(SegmentIndex(wall), np.zeros((0, 5)))
+    keeper.take_pose(0.0, None, 0.0)
+    controller = keeper.build(keeper.apply(PARAMS))
+    _, result = keeper.step(controller, PARAMS, 0.0, q, q, np.zeros((0, 3)), walls)
+    assert result.status.ok
+    assert keeper.breakdown()["margin_near_pairs"] >= 1
+    assert keeper.collision == pytest.approx(quantized(3.0 * math.sqrt(0.025 / 1.975) * 0.01))
+    # the same wall far away: nothing near, no margin
+    far = Walls(SegmentIndex(wall + np.array([5.0, 0.0, 5.0, 0.0, 0.0])), np.zeros((0, 5)))
+    keeper.step(controller, PARAMS, 0.05, q, q, np.zeros((0, 3)), far)
+    assert keeper.collision == 0.0 and keeper.breakdown()["margin_near_pairs"] == 0
