@@ -57,9 +57,10 @@ def port_of(check: ValidityChecker, q: np.ndarray) -> int | None:
     return None
 
 
-def _pose(port: np.ndarray, joint_x: float, joint_s: float, heading: float, phi1: float,
-          phi2: float) -> np.ndarray:
-    """q with the front leg joint (at joint_x along x_b) on the axis at depth joint_s."""
+def on_axis(port: np.ndarray, joint_x: float, joint_s: float, heading: float, phi1: float,
+            phi2: float) -> np.ndarray:
+    """q with the base's point at joint_x along x_b (the front leg joint; 0: the base centre) on
+    the port's axis at depth joint_s, the base yawed by `heading` against the axis."""
     s, lat = joint_s - joint_x * math.cos(heading), -joint_x * math.sin(heading)
     x0, y0, psi = port[:3]
     c, sn = math.cos(psi), math.sin(psi)
@@ -70,9 +71,9 @@ def states(check: ValidityChecker, k: int, goal: np.ndarray, heading: float, phi
     """The passage's states (n, 5) into port k for one heading and rear leg, the goal last."""
     port, jx, half = check.ports.ports[k], float(check.model.joint_x[1]), math.pi / 2.0
     steps = max(1, math.ceil(abs(heading) / TURN_STEP))
-    turn = [_pose(port, jx, JOINT_DEPTH, h, phi1, -half - h) for h in np.linspace(heading, 0.0, steps + 1)]
+    turn = [on_axis(port, jx, JOINT_DEPTH, h, phi1, -half - h) for h in np.linspace(heading, 0.0, steps + 1)]
     held = turn[-1]
-    return np.array([_pose(port, jx, STANDOFF, heading, phi1, -half - heading), *turn,
+    return np.array([on_axis(port, jx, STANDOFF, heading, phi1, -half - heading), *turn,
                      [*held[:3], half, -half], goal])
 
 
@@ -82,7 +83,7 @@ def way_out(check: ValidityChecker, q: np.ndarray) -> np.ndarray | None:
     its stand-off; None if none does."""
     half = math.pi / 2.0
     for k, port in enumerate(check.ports.ports):
-        inside = _pose(port, 0.0, port[4] / 2.0, 0.0, half, -half)  # base centre half-way in
+        inside = on_axis(port, 0.0, port[4] / 2.0, 0.0, half, -half)  # base centre half-way in
         for heading, phi1 in CANDIDATES:
             path = states(check, k, inside, heading, phi1)[:-1]
             for j in range(len(path)):

@@ -29,6 +29,7 @@ import numpy as np
 
 from mirrax_control.model import RobotModel, load_model
 from mirrax_control.params import BALANCE_MODELS
+from mirrax_control.planning.port_passage import JOINT_DEPTH, STANDOFF, on_axis
 from mirrax_control.sim.planned import load_planning, simulate_planned
 from mirrax_control.sim.scenario import Scenario, Setpoint, load_setup
 from mirrax_control.sim.simulator import simulate
@@ -36,8 +37,6 @@ from mirrax_control.sim.summary import summarize
 from mirrax_control.solvers import quiet_solver
 
 YAW = math.radians(35.0)   # base yaw against the port axis while only the front leg is in
-JOINT_DEPTH = -0.12        # m, front joint's depth when the base turns (outer wheel 0.28 m in)
-STANDOFF = -0.6            # m, front joint's depth at the stand-off (its leg all outside)
 INSIDE = 0.75              # m, base centre's depth when straight in the tube
 OUT = -1.0                 # m, base centre's depth of the unfolded pose in the room
 TOLERANCE = 0.01           # m, hand-over of the intermediate set-points
@@ -55,9 +54,9 @@ def _pose(port: np.ndarray, s: float, lat: float, heading: float, phi1: float, p
 
 def _by_joint(model: RobotModel, port: np.ndarray, joint_s: float, heading: float, phi1: float,
               phi2: float) -> np.ndarray:
-    """q with the front leg joint on the axis at depth joint_s and the base at `heading`."""
-    jx = float(model.joint_x[1])
-    return _pose(port, joint_s - jx * math.cos(heading), -jx * math.sin(heading), heading, phi1, phi2)
+    """q with the front leg joint on the axis at depth joint_s and the base at `heading` (the
+    planner's passage states, port_passage.py, at the same JOINT_DEPTH and STANDOFF)."""
+    return on_axis(port, float(model.joint_x[1]), joint_s, heading, phi1, phi2)
 
 
 def waypoints(model: RobotModel, port: np.ndarray) -> dict[str, np.ndarray]:
