@@ -148,15 +148,20 @@ def test_ingress_plan_folds_the_rear_leg_only_once_held(model: str) -> None:
     assert plan_.precise[first] and plan_.precise[-2] and not plan_.precise[0]
 
 
-def test_a_replan_from_the_passage_joins_it() -> None:
-    # the robot a few mm off the passage's state during the turn (a stall there): the new plan
-    # joins the passage at a later state and goes on along it (the rear leg folded in place, at
-    # the held pose), every waypoint precise
+def stalled_in_the_turn() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ingress passage's states to the goal straight in PORT, its goal, and a robot a few mm
+    off its state during the turn (a stall there)."""
     goal = on_axis(PORT, 0.75)
     check = planner().checker(port_world())
     check.anchors = [goal, goal]
     states = port_passage.passage(check, goal)
-    here = states[4] + [0.002, -0.001, 0.003, 0.004, -0.003]
+    return states, goal, states[4] + [0.002, -0.001, 0.003, 0.004, -0.003]
+
+
+def test_a_replan_from_the_passage_joins_it() -> None:
+    # the new plan joins the passage at a later state and goes on along it (the rear leg folded
+    # in place, at the held pose), every waypoint precise
+    states, goal, here = stalled_in_the_turn()
     plan_ = planner().plan(here, goal, port_world())
     assert plan_.status is PlanStatus.PLANNED and plan_.precise.all()
     assert any(np.allclose(w, states[-2]) for w in plan_.waypoints)
@@ -166,11 +171,7 @@ def test_a_replan_from_the_passage_joins_it() -> None:
 def test_an_egress_replanned_part_way_out_leaves_by_the_passage() -> None:
     # the same state during an egress (goal in the room): out along the passage to its stand-off,
     # those waypoints precise, never back in to the folded pose
-    goal = on_axis(PORT, 0.75)
-    check = planner().checker(port_world())
-    check.anchors = [goal, goal]
-    states = port_passage.passage(check, goal)
-    here = states[4] + [0.002, -0.001, 0.003, 0.004, -0.003]
+    states, _, here = stalled_in_the_turn()
     plan_ = planner().plan(here, port_tasks.waypoints(MODEL, PORT)["room"], port_world())
     assert plan_.status is PlanStatus.PLANNED, plan_.message
     out = [i for i, w in enumerate(plan_.waypoints) if np.allclose(w, states[0])]
