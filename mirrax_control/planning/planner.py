@@ -72,7 +72,8 @@ class Planner:
                             f"{name} {np.round(q, 3).tolist()}: {why}")
         check.anchors = [start, goal]
         if check.motion_valid(start, goal):  # nothing in the way: the goal is the only waypoint
-            return self._finish(check, np.array([start, goal]), t0, check.at_port(np.array([start, start])))
+            from_port = bool(check.at_port(start[None])[0])  # then every waypoint is precise
+            return self._finish(check, np.array([start, goal]), t0, np.full(2, from_port))
         head, tail = self._passages(check, start, goal)
         if head is None or tail is None:
             return Plan(PlanStatus.NO_PLAN, np.zeros((0, 5)), time.perf_counter() - t0,
