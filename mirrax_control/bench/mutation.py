@@ -5,7 +5,7 @@ package's, or --tree DIR, e.g. `git archive <commit> | tar -x -C DIR` to measure
 commit with its own tests) is copied to a scratch directory, mutmut's configuration is written
 there, `mutmut run` runs under nice, and each module's counts and score are printed:
 
-    score = (killed + timeout) / (mutants - skipped)
+    score = (killed + timeout + caught by type check) / (mutants - skipped)
 
 A mutant no selected test runs ('no tests') counts as surviving, a timeout as killed. mutmut's
 timeout is wall-clock, so under nice on a busy machine a slow survivor can time out: the counts
