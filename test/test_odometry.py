@@ -4,7 +4,7 @@ import pytest
 
 from mirrax_control.kinematics import actuation_matrix, configuration_rate
 from mirrax_control.model import load_model
-from mirrax_control.odometry import WheelOdometry
+from mirrax_control.odometry import WheelOdometry, encoder_rates
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +50,6 @@ def test_leg_motion_and_measured_angles(model) -> None:
 
 
 def test_encoder_rates_are_the_angle_increments_and_a_restarted_count_reads_its_rate():
-    from mirrax_control.odometry import encoder_rates
     previous = np.array([1.0, -2.0, 0.5, 100.0])
     current = np.array([1.25, -2.5, 0.5, 3.0])  # wheel4: 97 rad back in 0.25 s, a reboot
     read = np.array([9.0, 9.0, 9.0, 0.75])
