@@ -107,6 +107,15 @@ class KinematicMap:
 
 
 def kinematic_map(model: RobotModel) -> KinematicMap:
+    """A(q) and every position and Jacobian of `model` as one linear map, built once per model
+    (kept in model.derived)."""
+    built = model.derived.get("kinematic_map")
+    if built is None:
+        built = model.derived["kinematic_map"] = _build(model)
+    return built
+
+
+def _build(model: RobotModel) -> KinematicMap:
     wheels, wheels_dphi = _on_leg(model.wheel_joint, model.wheel_leg, model.wheel_distance)
     circles, circles_dphi = _on_leg(model.circle_anchor, model.circle_leg_index, model.circle_reach)
     moment = model.leg_moment / model.total_mass  # CoM = (joint_moment_x, 0) + sum_l moment_l d_l

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg.lapack import dposv
 
-from mirrax_control.geometry import features
+from mirrax_control.geometry import features, kinematic_map
 from mirrax_control.model import RobotModel
 
 
@@ -32,12 +32,12 @@ def rotation(theta: float) -> np.ndarray:
 
 def _outputs(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
     """Every KinematicState field but q and A^+, in order, from the linear map of geometry.py."""
-    kin = model.kinematic_map
+    kin = kinematic_map(model)
     return kin.split(kin.matrix @ features(q))
 
 
 def _named(model: RobotModel, q: np.ndarray) -> dict[str, np.ndarray]:
-    return dict(zip(model.kinematic_map.names, _outputs(model, q)))
+    return dict(zip(kinematic_map(model).names, _outputs(model, q)))
 
 
 def wheel_positions(model: RobotModel, phi: np.ndarray) -> np.ndarray:

@@ -6,17 +6,14 @@ hard-coded in the kinematics or the constraints.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from mirrax_control import config as cfg
-
-if TYPE_CHECKING:
-    from mirrax_control.geometry import KinematicMap
 
 
 @dataclass(frozen=True)
@@ -38,6 +35,9 @@ class RobotModel:
     joint_lower: np.ndarray        # (2,) phi lower limits (rad)
     joint_upper: np.ndarray        # (2,) phi upper limits (rad)
     gear_ratio: np.ndarray         # (6,) motor turns per output turn, u order
+    # what other modules derive once per model (geometry.kinematic_map); a model made by
+    # dataclasses.replace starts empty, so a changed description never keeps an old one
+    derived: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def total_mass(self) -> float:
@@ -88,13 +88,6 @@ class RobotModel:
     def circle_reach(self) -> np.ndarray:
         """(n_c,) distance along the leg of a leg circle, 0 for a base circle."""
         return np.where(self.circle_leg >= 0, self.circle_offset, 0.0)
-
-    @cached_property
-    def kinematic_map(self) -> KinematicMap:
-        """A(q) and every position and Jacobian as one linear map (geometry.py)."""
-        from mirrax_control.geometry import kinematic_map
-
-        return kinematic_map(self)
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> RobotModel:

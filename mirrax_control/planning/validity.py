@@ -37,7 +37,7 @@ from mirrax_control.constraints import balance_value
 from mirrax_control.constraints.balance_line import SupportLine
 from mirrax_control.constraints.balance_polygon import SupportPolygon
 from mirrax_control.controller import wrap_angle
-from mirrax_control.geometry import features, features_many
+from mirrax_control.geometry import features, features_many, kinematic_map
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
@@ -95,7 +95,7 @@ class ValidityChecker:
                  world: World, ports: np.ndarray | None = None) -> None:
         self.model, self.params, self.settings, self.world = model, params, settings, world
         self.ports = PortZones(params, ports)
-        kin = model.kinematic_map
+        kin = kinematic_map(model)
         self._matrix = kin.matrix
         self._cuts = kin.cuts
         start, stop, _ = kin.cuts[kin.names.index("circles")]
