@@ -95,7 +95,7 @@
     input_timeout: 0.25                    # pose or joint_states older than this (s): safe command
     latency_compensation: true             # solve at q predicted to now from the commands since the stamps
     hold_safe: true                        # safety rows also for a command held past its period
-    pose_source: odom                      # odom (nav_msgs/Odometry) | pose (geometry_msgs/PoseStamped)
+    pose_source: odom                      # odom (nav_msgs/Odometry) | pose (geometry_msgs/PoseStamped) | pose_cov (PoseWithCovarianceStamped)
     joint_names: [phi1, phi2]              # joint_states names of leg joints 1 and 2
     world_frame: odom                      # frame of the pose, goals and obstacles
     obstacles_file: ""                     # scenario YAML with static `obstacles: [{x, y, r}]`
