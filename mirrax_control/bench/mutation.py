@@ -53,7 +53,6 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     "conversions": ("mirrax_control/nodes/conversions.py", ("test/test_conversions.py",)),
     "driver_commands": ("mirrax_control/nodes/driver_commands.py", ("test/test_driver_commands.py",)),
 }
-NODES = ("modes", "inputs", "schedule", "conversions", "driver_commands")
 DEFAULT = ("constraints", "controller")
 # a mutant times out at 5 x its tests' time in wall-clock (mutmut's default 15): a hung mutant
 # costs 5 x; under nice on a loaded machine slow survivors time out too (--timeout-multiplier)
