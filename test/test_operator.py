@@ -34,7 +34,10 @@ class Rig:
 
     def __init__(self, r) -> None:
         self.r = r
-        overrides = [Parameter("diagnostics_period", value=0.0)]
+        # at the measured legs: the fixed robot does not move where the commands (and the
+        # latency compensation's prediction) would take it
+        overrides = [Parameter("diagnostics_period", value=0.0),
+                     Parameter("latency_compensation", value=False)]
         self.node = r.add(SetpointNode(context=r.context, parameter_overrides=overrides))
         probe = r.probe
         self.odom = probe.create_publisher(Odometry, "odom", qos_profile_sensor_data)

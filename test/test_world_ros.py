@@ -108,9 +108,12 @@ def world_status(diags):
     return None, {}
 
 
-def scan(ranges, increment=math.pi / 2):
+def scan(node, ranges, increment=math.pi / 2):
+    """A scan stamped at the last pose `node` took (a busy machine may deliver FakeRobot's poses
+    more than scan_source.POSE_GAP apart)."""
     msg = LaserScan(angle_min=0.0, angle_increment=increment, range_min=0.05, range_max=10.0)
-    msg.header.frame_id = "laser"  # stamp 0, as FakeRobot's odom: the pose at it is FakeRobot's
+    msg.header.frame_id = "laser"
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(node.inputs.pose_time * 1e9), 10**9)
     msg.ranges = [float(x) for x in ranges]
     return msg
 
@@ -127,11 +130,11 @@ def test_bad_scans_and_maps_are_dropped_and_reported_and_markers_show_every_sour
         obstacles = r.probe.create_publisher(MarkerArray, "obstacles", LATCHED)
         assert r.spin_until(lambda: node.inputs.pose is not None and node.inputs.legs is not None, 5.0)
         # NaN and inf beams dropped, the rest kept: 2 points at 3 m (+x and +y of the base)
-        scans.publish(scan([3.0, 3.0, math.nan, math.inf]))
+        scans.publish(scan(node, [3.0, 3.0, math.nan, math.inf]))
         assert r.spin_until(lambda: world_status(diags)[1].get("scan_invalid_beams") == "2", 5.0)
         assert len(node.world.scan) == 2
         # a negative angle increment: the whole scan dropped, named on /diagnostics
-        scans.publish(scan([3.0] * 4, increment=-0.1))
+        scans.publish(scan(node, [3.0] * 4, increment=-0.1))
         assert r.spin_until(lambda: world_status(diags)[1].get("scans_rejected") == "1", 5.0)
         status, _ = world_status(diags)
         assert status.level == DiagnosticStatus.WARN and "angle_increment is -0.1" in status.message
@@ -159,7 +162,7 @@ def test_bad_scans_and_maps_are_dropped_and_reported_and_markers_show_every_sour
         np.testing.assert_allclose(node.world.markers.arrays()[1],
                                    [[-1, 2, 1, 2, 0.05], [1, 2, 1, 3, 0.05]])
         # every source on ~/markers, by namespace (the scan may have expired: send one more)
-        scans.publish(scan([3.0, 3.0, 3.0, 3.0]))
+        scans.publish(scan(node, [3.0, 3.0, 3.0, 3.0]))
 
         def namespaces():
             return {m.ns for m in shown.last.markers} if shown.last else set()
