@@ -2,6 +2,8 @@
 differences, and A(q) against a first-principles derivation of the wheel rates."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from core_helpers import (
@@ -173,3 +175,16 @@ def test_evaluate_bundles_consistent_values() -> None:
 def test_rotation_is_counter_clockwise() -> None:
     np.testing.assert_allclose(kin.rotation(np.pi / 2) @ [1.0, 0.0], [0.0, 1.0], atol=1e-15)
     np.testing.assert_allclose(kin.rotation(0.3), rot(0.3))
+
+
+def test_a_changed_model_gets_its_own_kinematic_map() -> None:
+    # geometry.kinematic_map is built once per model and kept in it: a model made from MODEL by
+    # dataclasses.replace (here a wheel of twice the radius) must not use MODEL's map. Straight
+    # ahead at v the wheels turn at v / r (robot-model.md's Mecanum relation with v_axle = 0).
+    v = 0.05
+    kin.actuation_matrix(MODEL, np.zeros(5))  # MODEL's map built first
+    big = dataclasses.replace(MODEL, wheel_radius=2.0 * R)
+    u = kin.actuation_matrix(big, np.zeros(5)) @ np.array([v, 0, 0, 0, 0])
+    np.testing.assert_allclose(u[:4], [v / (2.0 * R)] * 4, atol=1e-12)
+    u = kin.actuation_matrix(MODEL, np.zeros(5)) @ np.array([v, 0, 0, 0, 0])
+    np.testing.assert_allclose(u[:4], [v / R] * 4, atol=1e-12)
