@@ -155,6 +155,22 @@ def test_navigator_hands_over_within_the_tolerance_and_replans_when_stalled():
     assert np.array_equal(nav.setpoint(stuck, 6.1), goal)
 
 
+def test_a_first_search_out_of_time_is_tried_again_then_the_direct_setpoint():
+    # RRTConnect is random: a first search that ran out of time is run again (a fresh search,
+    # counted as a replan) while the robot holds still; after max_replans, the direct set-point
+    nav = Navigator(SETTINGS.replace(max_replans=2))
+    goal, q = np.array([1.0, 0, 0, 0, 0]), np.zeros(5)
+    nav.set_goal(goal, 0.0)
+    timeout = Plan(PlanStatus.NO_PLAN, np.zeros((0, 5)), 5.0, "no plan found in 5 s")
+    for attempt in range(2):
+        nav.accept(nav.request(q), timeout, 5.0 * (attempt + 1))
+        assert nav.state is NavState.PLANNING and "trying again" in nav.status
+        assert nav.setpoint(q, 5.0 * (attempt + 1)) is None and nav.log.replans == attempt + 1
+    nav.accept(nav.request(q), timeout, 15.0)
+    assert nav.state is NavState.NO_PLAN and nav.request(q) is None
+    assert np.array_equal(nav.setpoint(q, 15.0), goal)
+
+
 def test_an_answer_for_an_old_goal_is_ignored():
     nav = Navigator(SETTINGS)
     nav.set_goal(np.array([1.0, 0, 0, 0, 0]), 0.0)

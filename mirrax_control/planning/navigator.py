@@ -11,6 +11,7 @@ hands the answer to `accept()`.
 States (what /diagnostics and the simulator report):
   idle        no goal
   planning    the first plan of a goal is being computed: hold still
+              (no plan in time: searched again, counted as a replan, up to max_replans)
   tracking    following waypoint k of n
   replanning  a new plan from here is being computed (stalled, or the path became invalid);
               the robot keeps tracking the old waypoint meanwhile
@@ -118,6 +119,11 @@ class Navigator:
             # nothing better from here: keep the old path (the next stall tries again, until
             # max_replans; then the direct set-point)
             self.state, self.message = NavState.TRACKING, f"replan failed ({plan.message}): old path kept"
+        elif plan.status is PlanStatus.NO_PLAN and self.state is NavState.PLANNING \
+                and self.log.replans < self.settings.max_replans:
+            # the first search ran out of time: a fresh (random) search, counted as a replan
+            self.log.replans += 1
+            self.message, self._wanted = f"{plan.message}: trying again", True
         elif plan.status is PlanStatus.INVALID_GOAL:
             self.state, self.message = NavState.REFUSED, plan.message
             self.waypoints, self.index, self.precise = np.zeros((0, 5)), 0, np.zeros(0, dtype=bool)
