@@ -8,6 +8,7 @@ import pytest
 
 from mirrax_control.config import ConfigError
 from mirrax_control.constraints import balance_value
+from mirrax_control.constraints.balance_line import SupportLine
 from mirrax_control.geometry import features, features_many
 from mirrax_control.kinematics import evaluate
 from mirrax_control.model import load_model
@@ -74,6 +75,35 @@ def test_balance_between_two_balanced_states_is_checked():
     # at 30 deg h_b = -0.0034: balanced, but inside the margin
     assert check.motion_valid(np.zeros(5), np.array([0, 0, 0, D(20), D(-20)]))
     assert not check.motion_valid(np.zeros(5), np.array([0, 0, 0, D(30), D(-30)]))
+
+
+def candidate_rows_max(a, b, samples=201):
+    """The largest h of the controller's own support-line rows (support wheel and candidates,
+    constraints/balance_line.py) on a dense sampling of the straight motion a -> b."""
+    rows = SupportLine(MODEL, PARAMS)
+    return max(float(np.max(rows.rows(evaluate(MODEL, a + t * (b - a)), np.zeros((0, 3))).h))
+               for t in np.linspace(0.0, 1.0, samples))
+
+
+def test_a_motion_where_a_candidate_wheel_goes_positive_is_invalid():
+    # Both ends keep every row <= -0.005 m, but on the way the inner wheel W2 comes within a
+    # control step of taking over with h > 0 (the controller's row then forbids that h to grow,
+    # and the robot stalls at the kink): the motion must not be part of a plan.
+    check = checker(np.zeros((0, 3)))
+    a, b = np.array([0, 0, 0, 0.4086, -0.6764]), np.array([0, 0, 0, 0.3773, -0.5441])
+    assert check.valid(a) and check.valid(b)
+    assert candidate_rows_max(a, b) > 1e-4
+    assert not check.motion_valid(a, b)
+    # and every accepted motion near that kink keeps every row <= 0 between its ends
+    rng = np.random.default_rng(1)
+    accepted = 0
+    for _ in range(150):
+        a = np.array([0, 0, 0, *rng.uniform([0.2, -0.8], [0.6, -0.4])])
+        b = a + [0, 0, 0, *rng.uniform(-0.15, 0.15, 2)]
+        if check.valid(a) and check.valid(b) and check.motion_valid(a, b):
+            accepted += 1
+            assert candidate_rows_max(a, b) <= 1e-9, (a, b)
+    assert accepted >= 20
 
 
 def test_a_plan_around_a_wall_is_valid_and_ends_exactly_at_the_goal():

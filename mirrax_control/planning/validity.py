@@ -3,8 +3,8 @@
 A state is valid when
   - its legs are within the joint limits,
   - every robot circle clears every obstacle by `clearance` (Eq. 14-15 with that margin),
-  - the controller's balance rows (constraints/balance_*.py: h_b of Eq. 19 or the hull, and the
-    wheels about to become the support wheel) have h <= -balance_margin.
+  - the controller's balance rows (constraints/balance_*.py) keep h_b (Eq. 19 or the hull)
+    <= -balance_margin, and the wheels about to become the support wheel h <= 0.
 Near the start and the goal (the anchors) that have less than a margin's slack themselves, the
 margin grows linearly from their slack to its full value over `margin_ramp` metres of robot
 motion, so that a robot that stopped on a constraint (a stall, a tight start) can still be
@@ -16,7 +16,8 @@ more than B = |dxy| + rho |dtheta| + L max|dphi| (rho: the farthest circle from 
 L: the longest leg reach), so checking every `resolution` metres of B leaves any robot point
 within resolution / 2 of a checked position. h_b is Lipschitz in phi (constant lip), so between
 two checked states it exceeds their mean by at most lip |dphi| / 2: the balance check bisects a
-motion until that bound certifies h_b <= 0 everywhere on it (_balanced).
+motion until that bound certifies the planning level (h_b <= -balance_margin, candidates <= 0)
+everywhere on it (_balanced).
 With resolution <= clearance, the segment clears every obstacle by at least half the clearance.
 
 Ports (planning/port_zones.py): the balance rows are the controller's relaxed ones, h - R(q)
@@ -216,8 +217,10 @@ class ValidityChecker:
         """Every checked state keeps its balance level (-margin, ramped near the anchors);
         between two checked states the value can exceed the mean of theirs by at most
         (lip |dphi| + |dR/ds|) / 2 per unit of s, and a stretch is bisected until that bound
-        stays below the larger of 0 (h_b - R <= 0, the controller's hard constraint) and the
-        levels at its ends (at most 2^MAX_DEPTH)."""
+        stays below the levels at its ends (at most 2^MAX_DEPTH). Certifying only h_b - R <= 0
+        between the checks would let a candidate wheel's h reach +balance_margin there, which
+        the controller does not let grow: the robot stalled at such kinks while following valid
+        plans (README Planner)."""
         d = self.delta(a, b)
         base = self.ports.relaxation_lipschitz(self._state(a), self.bound(a, b))  # R along the motion
         if not d[3] and not d[4] and not base:  # legs fixed, R = 0: the value is that of a
@@ -226,7 +229,7 @@ class ValidityChecker:
         def h(s: float) -> tuple[float, float] | None:  # None: the state at s breaks its level
             q = a + s * d
             value, level = self.balance(q), self._balance_level(q)
-            return (value, max(0.0, level)) if value <= level else None
+            return (value, level) if value <= level else None
 
         span = self.lip * float(max(abs(d[3]), abs(d[4]))) + base
         h0, h1 = h(0.0), h(1.0)
