@@ -64,12 +64,13 @@ class SupportLine:
     name = "balance"
 
     def __init__(self, model: RobotModel, params: ControllerParams,
-                 support: PortSupport | None = None) -> None:
+                 support: PortSupport | None = None, band_extra: float = 0.0) -> None:
         self._margin, self._eta = params.balance_margin, params.eta_balance
         self._support = support
-        # The gap between two wheels' |y_b| closes at most at (L_i + L_j) phi_dot_max.
+        # The gap between two wheels' |y_b| closes at most at (L_i + L_j) phi_dot_max; a planner
+        # widens the band by band_extra (m) so that its paths keep clear of the band's edge.
         reach = params.dt * float(np.max(params.u_lim[4:])) * model.wheel_distance
-        self._band = (reach + reach.min()).tolist()
+        self._band = (reach + reach.min() + band_extra).tolist()
         self._labels = [f"balance:support_line:W{w + 1}" for w in range(4)]
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:

@@ -34,6 +34,7 @@ from mirrax_control.params import ControllerParams
 from mirrax_control.planning import worker
 from mirrax_control.planning.navigator import Navigator, NavLog, NavState, PlanRequest
 from mirrax_control.planning.planner import Plan, PlanStatus
+from mirrax_control.planning.pursuit import Pursuit
 from mirrax_control.planning.settings import PlanningSettings
 from mirrax_control.world.index import SegmentIndex
 
@@ -43,7 +44,7 @@ class PlanningAdapter:
     def __init__(self, node: Node, model: RobotModel, params: ControllerParams,
                  settings: PlanningSettings, frame: str, ports: np.ndarray | None = None) -> None:
         self._node, self._frame = node, frame
-        self.navigator = Navigator(settings)
+        self.navigator = Navigator(settings, Pursuit(model, params, settings))
         self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
                                          initializer=worker.start, initargs=(model, params, settings, ports))
         self._job: Future | None = self._pool.submit(worker.ready)  # loads the worker now

@@ -29,6 +29,7 @@ import numpy as np
 
 from mirrax_control.controller import wrap_angle
 from mirrax_control.planning.planner import Plan, PlanStatus
+from mirrax_control.planning.pursuit import SPACING, Pursuit
 from mirrax_control.planning.settings import PlanningSettings
 
 PROGRESS = 0.02  # m of robot motion towards the waypoint that counts as progress
@@ -63,8 +64,12 @@ class NavLog:
 
 
 class Navigator:
-    def __init__(self, settings: PlanningSettings) -> None:
+    def __init__(self, settings: PlanningSettings, pursuit: Pursuit | None = None) -> None:
         self.settings = settings
+        self.pursuit = pursuit  # the set-point moved along the plan (pursuit.py); None: hand-over
+        self._pursuing = False
+        self._mark = 0  # the pursuit's place when progress was last seen
+        self._hold = 0  # the pursued set-point goes no farther than this waypoint
         self.state = NavState.IDLE
         self.message = ""
         self.goal: np.ndarray | None = None
@@ -110,11 +115,14 @@ class Navigator:
         if request.goal_id != self._goal_id:
             return
         self.log.plans.append((now, plan))
-        self._best, self._since = math.inf, now
+        self._best, self._since, self._mark, self._hold = math.inf, now, 0, 0
+        self._pursuing = plan.ok and self.pursuit is not None
         if plan.ok:
             self.state, self.message = NavState.TRACKING, ""
             self.waypoints, self.index = plan.waypoints, 0
             self.precise = plan.precise if len(plan.precise) else np.zeros(len(plan.waypoints), dtype=bool)
+            if self.pursuit is not None:
+                self.pursuit.reset(request.start, plan.waypoints)
         elif self.state is NavState.REPLANNING and len(self.waypoints) > 1:
             # nothing better from here: keep the old path (the next stall tries again, until
             # max_replans; then the direct set-point)
@@ -136,6 +144,8 @@ class Navigator:
         plan not there yet, or the goal refused)."""
         if not len(self.waypoints):
             return None
+        if self._pursuing and self.state in (NavState.TRACKING, NavState.REPLANNING):
+            return self._pursue(q, now)
         while self.index + 1 < len(self.waypoints) and self._within(q, self.index):
             self.index += 1
             self._best, self._since = math.inf, now
@@ -145,8 +155,25 @@ class Navigator:
             self._watch_progress(q, target, now)
         return target
 
+    def _pursue(self, q: np.ndarray, now: float) -> np.ndarray:
+        pursuit = self.pursuit
+        assert pursuit is not None
+        while self._hold < len(self.precise) - 1 and (not self.precise[self._hold] or self._within(q, self._hold)):
+            self._hold += 1  # the next precise waypoint not yet reached: the set-point stops there
+        target, self.index = pursuit.setpoint(q, self._hold)
+        if pursuit.place >= self._mark + PROGRESS / SPACING:
+            self._mark, self._since = pursuit.place, now
+        if not pursuit.done:
+            if now - self._since >= self.settings.stall_time and self.state is NavState.TRACKING:
+                self.replan(now, f"stalled short of waypoint {self.index + 1}/{len(self.waypoints)}")
+        elif self.state is NavState.TRACKING and not self._within(q, len(self.waypoints) - 1):
+            self._watch_progress(q, target, now)
+        return target
+
     def remaining(self, q: np.ndarray) -> np.ndarray:
         """The path still to go: q, then the waypoints from the current one (for validation)."""
+        if self._pursuing and self.pursuit is not None:
+            return np.vstack([q, self.pursuit.path[self.pursuit.target], self.waypoints[self.index:]])
         return np.vstack([q, self.waypoints[self.index:]])
 
     def _within(self, q: np.ndarray, index: int) -> bool:

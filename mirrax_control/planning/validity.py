@@ -49,6 +49,7 @@ _NO_OBSTACLES = np.zeros((0, 3))
 MAX_DEPTH = 12  # bisections of a motion's balance check
 COARSE = 8      # a motion's clearance is checked on every COARSE-th state first
 JOINT_SLACK = 0.01  # rad: a measured leg this far past a joint limit is planned from the limit
+CANDIDATE_BAND = 0.003  # m: the support line's candidate band widened by this (see balance())
 
 
 class World(Protocol):
@@ -108,8 +109,8 @@ class ValidityChecker:
                                                       model.wheel_distance])))
         # |dh_b / dphi| <= |d p_com,y / dphi| + |d p_w,y / dphi| for the support line: the legs'
         # mass moments and the longest wheel reach (for the hull's edges, an estimate).
-        family = SupportLine if params.balance_model == "support_line" else SupportPolygon
-        self._balance_rows = family(model, params)
+        self._balance_rows = (SupportLine(model, params, band_extra=CANDIDATE_BAND)
+                              if params.balance_model == "support_line" else SupportPolygon(model, params))
         self.lip = float(2.0 * np.max(model.leg_moment) / model.total_mass + np.max(model.wheel_distance))
         self._anchors: list[tuple[np.ndarray, float, float]] = []
 

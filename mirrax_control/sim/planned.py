@@ -13,6 +13,7 @@ from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
 from mirrax_control.planning.navigator import Navigator, NavLog
 from mirrax_control.planning.planner import Planner
+from mirrax_control.planning.pursuit import Pursuit
 from mirrax_control.planning.settings import PlanningSettings
 from mirrax_control.planning.validity import World, world_of
 from mirrax_control.sim.scenario import Scenario
@@ -31,7 +32,7 @@ class PlannedSchedule:
     def __init__(self, scenario: Scenario, planner: Planner, world: World) -> None:
         self._schedule = Schedule(scenario)
         self._planner, self._world = planner, world
-        self.navigator = Navigator(planner.settings)
+        self.navigator = Navigator(planner.settings, Pursuit(planner.model, planner.params, planner.settings))
         self._hold = scenario.start.copy()
 
     @property
