@@ -70,6 +70,7 @@
       algorithm: rrtconnect                # rrtconnect | rrt | prm (chosen by measurement: README)
       time_limit: 5.0                      # s of search before no_plan (the direct set-point)
       simplify_time: 0.3                   # s of path simplification
+      improve_time: 2.0                    # s after the first path: more searches, the fastest path kept (README)
       bounds_margin: 1.5                   # m: the x-y search box is start and goal widened by this
       waypoint_spacing: 0.25               # m: longest robot-point motion between two waypoints
       handover_xy: 0.1                     # m: a waypoint hands over within this (the paper's q_I)

@@ -99,6 +99,8 @@ PLANNING_SPECS: dict[str, Spec] = {
     "planning.algorithm": _planning("planner: OMPL planner", constraints="rrtconnect | rrt | prm"),
     "planning.time_limit": _planning("planner: search time before no_plan (s)", 0.01, 600.0),
     "planning.simplify_time": _planning("planner: path simplification time (s)", 0.001, 60.0),
+    "planning.improve_time": _planning("planner: after the first path, more searches for this long; "
+                                       "the fastest path is kept (s)", 0.0, 600.0),
     "planning.bounds_margin": _planning("planner: the x-y search box is start and goal widened by "
                                         "this (m)", 0.01, 100.0),
     "planning.waypoint_spacing": _planning("planner: longest robot-point motion between waypoints (m)",

@@ -8,8 +8,11 @@ seed is set once per process before the first sample. At interpreter exit the bi
 from __future__ import annotations
 
 import atexit
+import math
 import os
 import threading
+import time
+from collections.abc import Callable
 
 import numpy as np
 from ompl import base as ob
@@ -87,8 +90,10 @@ class _Motions(ob.MotionValidator):
 
 
 def solve(model: RobotModel, settings: PlanningSettings, check: ValidityChecker,
-          start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
-    """A simplified valid path start -> goal, (n, 5) including both; None within the time limit."""
+          start: np.ndarray, goal: np.ndarray, cost: Callable[[np.ndarray], float]) -> np.ndarray | None:
+    """A simplified valid path start -> goal, (n, 5) including both; None within the time limit.
+    After the first path, fresh searches run for improve_time, and the path of least `cost` is
+    kept: RRTConnect's first answer, even shortened, often takes the long way round."""
     space = _space(model, settings, start, goal)
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda s: check.valid(to_q(s)))
@@ -100,13 +105,21 @@ def solve(model: RobotModel, settings: PlanningSettings, check: ValidityChecker,
     _set(b, goal)
     setup.setStartAndGoalStates(a, b)
     setup.setPlanner(_PLANNERS[settings.algorithm](si))
-    status = setup.solve(settings.time_limit)
-    if not setup.haveExactSolutionPath() or str(status) != "Exact solution":
-        return None
-    setup.simplifySolution(settings.simplify_time)
-    path = setup.getSolutionPath()
-    states = np.array([to_q(path.getState(i)) for i in range(path.getStateCount())])
-    states[0], states[-1] = start, goal
-    if not check.path_valid(states):  # the simplifier's result, checked once more
-        return None
-    return states
+    best, best_cost = None, math.inf
+    budget, until = settings.time_limit, math.inf
+    while budget > 0.0:
+        status = setup.solve(budget)
+        if setup.haveExactSolutionPath() and str(status) == "Exact solution":
+            setup.simplifySolution(settings.simplify_time)
+            path = setup.getSolutionPath()
+            states = np.array([to_q(path.getState(i)) for i in range(path.getStateCount())])
+            states[0], states[-1] = start, goal
+            value = cost(states) if check.path_valid(states) else math.inf  # the simplifier's result
+            if value < best_cost:
+                best, best_cost = states, value
+        if best is None:
+            return None
+        until = min(until, time.perf_counter() + settings.improve_time)
+        budget = until - time.perf_counter()
+        setup.clear()
+    return best

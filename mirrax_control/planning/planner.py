@@ -13,6 +13,7 @@ passage's waypoints are `precise` (handed over within `port_handover`, navigator
 """
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -21,12 +22,15 @@ from enum import Enum
 import numpy as np
 
 from mirrax_control.controller import wrap_angle
+from mirrax_control.kinematics import evaluate
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
 from mirrax_control.planning import ompl_setup
 from mirrax_control.planning.port_passage import passage, port_of, way_out
 from mirrax_control.planning.settings import PlanningSettings
 from mirrax_control.planning.validity import ValidityChecker, World
+
+TIME_STEP = 0.05  # m or rad of q: the steps of travel_time
 
 
 class PlanStatus(str, Enum):
@@ -79,7 +83,7 @@ class Planner:
             return Plan(PlanStatus.NO_PLAN, np.zeros((0, 5)), time.perf_counter() - t0,
                         "no valid passage through the port")
         path = head[-1:] if check.motion_valid(head[-1], tail[0]) else ompl_setup.solve(
-            self.model, self.settings, check, head[-1], tail[0])
+            self.model, self.settings, check, head[-1], tail[0], self.travel_time)
         if path is None:
             return Plan(PlanStatus.NO_PLAN, np.zeros((0, 5)), time.perf_counter() - t0,
                         f"no plan found in {self.settings.time_limit:g} s")
@@ -88,6 +92,18 @@ class Planner:
         precise[:len(head)] = len(head) > 1 or bool(check.at_port(start[None])[0])
         precise[len(path) - len(tail):] = len(tail) > 1
         return self._finish(check, path, t0, precise)
+
+    def travel_time(self, path: np.ndarray) -> float:
+        """Least time (s) to drive path (n, 5) within u_lim (Eq. 9): each straight step of
+        TIME_STEP of q takes max_i |A_i(q) dq| / u_lim_i, A at its start."""
+        total = 0.0
+        for a, b in itertools.pairwise(path):
+            d = b - a
+            d[2] = wrap_angle(float(d[2]))
+            n = max(1, math.ceil(float(np.max(np.abs(d))) / TIME_STEP))
+            for s in np.arange(n) / n:
+                total += float(np.max(np.abs(evaluate(self.model, a + s * d).a @ d) / n / self.params.u_lim))
+        return total
 
     def _passages(self, check: ValidityChecker, start: np.ndarray, goal: np.ndarray
                   ) -> tuple[np.ndarray | None, np.ndarray | None]:

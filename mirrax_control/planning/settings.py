@@ -24,6 +24,7 @@ class PlanningSettings:
     algorithm: str          # one of ALGORITHMS
     time_limit: float       # s of planning before no_plan
     simplify_time: float    # s of path simplification
+    improve_time: float     # s after the first path: more searches, the fastest path kept
     bounds_margin: float    # m: the x-y box is start and goal widened by this
     waypoint_spacing: float  # m: longest robot-point motion between two waypoints
     handover_xy: float      # m: a waypoint hands over within this (the paper's q_I: 0.1 m)
@@ -56,7 +57,7 @@ class PlanningSettings:
                     raise cfg.ConfigError(f"{key}: expected an integer >= 0, got {value!r}")
                 out[field.name] = int(value)
             else:
-                positive = field.name not in ("clearance", "balance_margin", "margin_ramp")
+                positive = field.name not in ("clearance", "balance_margin", "margin_ramp", "improve_time")
                 out[field.name] = cfg.number(flat, key, low=0.0, low_open=positive)
         return cls(**out)
 

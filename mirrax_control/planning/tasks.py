@@ -1,7 +1,8 @@
 """Seeded navigation tasks that a planner must solve and a local controller mostly cannot: the
 obstacles of sim/tasks.py (walls with an off-line gap, pockets open towards the robot, clutter,
 and slots narrower than the 0.51 m U shape), with a goal that is balanced and clear, and each
-task kept only if a plan exists (so that every task is feasible).
+task kept only if a plan exists that the robot can drive within the task's duration at its rate
+limits (Planner.travel_time), so that every task is feasible.
 
     feasible_tasks(n, seed) -> list[Task]   n tasks, the kinds in turn
 
@@ -46,7 +47,8 @@ class Task:
 
 def task(kind: str, seed: int, model: RobotModel, params: ControllerParams, planner: Planner,
          duration: float = contact.DURATION) -> Task | None:
-    """Task `kind` number `seed`, or None when it has no valid goal or no plan."""
+    """Task `kind` number `seed`, or None when it has no valid goal, no plan, or only a plan
+    that takes longer than `duration` at the rate limits."""
     base = contact.generate(_SOURCE[kind], seed, duration, model, params)
     rng = np.random.default_rng([KINDS.index(kind), seed, 7])
     obstacles = _slot(base.obstacles, rng.uniform(*SLOT_WIDTH)) if kind == "slot" else base.obstacles
@@ -60,7 +62,7 @@ def task(kind: str, seed: int, model: RobotModel, params: ControllerParams, plan
     else:
         return None
     plan = planner.plan(base.start, goal, world)
-    if not plan.ok:
+    if not plan.ok or planner.travel_time(np.vstack([base.start, plan.waypoints])) > duration:
         return None
     scenario = Scenario(start=base.start, setpoints=(Setpoint(q=goal),), obstacles=obstacles,
                         duration=duration, name=f"{kind}-{seed}")
