@@ -73,7 +73,7 @@
       improve_time: 2.0                    # s after the first path: more searches, the fastest path kept (README)
       bounds_margin: 1.5                   # m: the x-y search box is start and goal widened by this
       waypoint_spacing: 0.25               # m: longest robot-point motion between two waypoints
-      handover_xy: 0.1                     # m: a waypoint hands over within this (the paper's q_I)
+      handover_xy: 0.1                     # m: a waypoint hands over within this (the paper's q_I), after no_plan
       handover_angle: 0.2                  # rad: ... and within this in yaw and each leg
       port_handover: 0.01                  # m in x, y and rad in yaw and each leg: the same for a port passage's waypoints
       stall_time: 8.0                      # s without progress towards a waypoint: replan
