@@ -105,7 +105,7 @@ def test_planned_states_keep_every_wheel_near_the_band_edge_at_h_le_0():
     # Both legs towards -y_b near the symmetric fold (where the robot stalled in the bench): a
     # wheel just outside the controller's band with h > 0 is left out of its rows, and a robot a
     # little off the plan finds it inside with h > 0, whose row holds it (v = 0). Planned states
-    # keep such wheels at h <= 0 within 3 mm more (validity.CANDIDATE_BAND, chosen by measurement:
+    # keep such wheels at h <= 0 within 2 mm more (validity.CANDIDATE_BAND, chosen by measurement:
     # README Planner).
     check = Planner(MODEL, PARAMS, SETTINGS).checker(CircleWorld(np.zeros((0, 3))))
     rng = np.random.default_rng(3)
@@ -114,6 +114,6 @@ def test_planned_states_keep_every_wheel_near_the_band_edge_at_h_le_0():
         q = np.array([0, 0, 0, *phi])
         if check.valid(q):
             accepted += 1
-            assert not wheels_in_band_with_h_above_zero(q, 0.003), q
-            edge += wheels_in_band_with_h_above_zero(q, 0.013)
+            assert not wheels_in_band_with_h_above_zero(q, 0.002), q
+            edge += wheels_in_band_with_h_above_zero(q, 0.012)
     assert accepted >= 200 and edge >= 5  # states near the band's edge were among them

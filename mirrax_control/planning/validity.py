@@ -49,7 +49,7 @@ _NO_OBSTACLES = np.zeros((0, 3))
 MAX_DEPTH = 12  # bisections of a motion's balance check
 COARSE = 8      # a motion's clearance is checked on every COARSE-th state first
 JOINT_SLACK = 0.01  # rad: a measured leg this far past a joint limit is planned from the limit
-CANDIDATE_BAND = 0.003  # m: the support line's candidate band widened by this (see balance())
+CANDIDATE_BAND = 0.002  # m: the support line's candidate band widened by this outside ports (balance())
 
 
 class World(Protocol):
@@ -109,8 +109,11 @@ class ValidityChecker:
                                                       model.wheel_distance])))
         # |dh_b / dphi| <= |d p_com,y / dphi| + |d p_w,y / dphi| for the support line: the legs'
         # mass moments and the longest wheel reach (for the hull's edges, an estimate).
-        self._balance_rows = (SupportLine(model, params, band_extra=CANDIDATE_BAND)
-                              if params.balance_model == "support_line" else SupportPolygon(model, params))
+        family = SupportLine if params.balance_model == "support_line" else SupportPolygon
+        self._balance_rows = family(model, params)
+        # away from the ports (R = 0, farther than margin_ramp from a tube), the support line's
+        # candidates within CANDIDATE_BAND more
+        self._open_rows = SupportLine(model, params, band_extra=CANDIDATE_BAND) if family is SupportLine else None
         self.lip = float(2.0 * np.max(model.leg_moment) / model.total_mass + np.max(model.wheel_distance))
         self._anchors: list[tuple[np.ndarray, float, float]] = []
 
@@ -133,9 +136,20 @@ class ValidityChecker:
         also every wheel within one control step of becoming the support wheel), those of the
         candidate wheels less the margin; every row relaxed by R(q) in a port. The controller
         does not let a candidate's h grow, so a state where one is > 0 can hold the legs at the
-        kink: a plan keeps them <= 0, and h_b itself <= -balance_margin."""
+        kink: a plan keeps them <= 0, and h_b itself <= -balance_margin. Away from the ports the
+        candidates are those within CANDIDATE_BAND more than the controller's band: a robot a
+        little off the plan must not find a wheel with h > 0 inside its band."""
+        return self._value(self._rows(q))
+
+    def _rows(self, q: np.ndarray) -> np.ndarray:
+        """h - R(q) of every balance row at q (the support wheel's first)."""
         state = self._state(q)
-        h = self._balance_rows.rows(state, _NO_OBSTACLES).h - self.ports.relaxation(state)
+        relaxation = self.ports.relaxation(state)
+        open_ = self._open_rows is not None and not relaxation and not self.at_port(q[None], self.settings.margin_ramp)[0]
+        rows = self._open_rows if open_ else self._balance_rows
+        return rows.rows(state, _NO_OBSTACLES).h - relaxation
+
+    def _value(self, h: np.ndarray) -> float:
         if self.params.balance_model != "support_line":
             return float(np.max(h))
         return math.inf if h[0] > 0.0 else max(float(h[0]), float(np.max(h)) - self.settings.balance_margin)
@@ -216,21 +230,25 @@ class ValidityChecker:
 
     def _balanced(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Every checked state keeps its balance level (-margin, ramped near the anchors);
-        between two checked states the value can exceed the mean of theirs by at most
-        (lip |dphi| + |dR/ds|) / 2 per unit of s, and a stretch is bisected until that bound
-        stays below the levels at its ends (at most 2^MAX_DEPTH). Certifying only h_b - R <= 0
-        between the checks would let a candidate wheel's h reach +balance_margin there, which
-        the controller does not let grow: the robot stalled at such kinks while following valid
-        plans (README Planner)."""
+        between two checked states the largest row h - R (support wheel and candidates alike)
+        can exceed the mean of theirs by at most (lip |dphi| + |dR/ds|) / 2 per unit of s, and a
+        stretch is bisected until that bound stays below the larger of 0 (the controller's hard
+        constraint, and a candidate's h it does not let grow) and the ends' own (an anchor's
+        slack), at most 2^MAX_DEPTH. Certifying only the value of balance() <= 0 would let a
+        candidate wheel's h reach +balance_margin there: the robot stalled at such kinks while
+        following valid plans (README Planner)."""
         d = self.delta(a, b)
         base = self.ports.relaxation_lipschitz(self._state(a), self.bound(a, b))  # R along the motion
         if not d[3] and not d[4] and not base:  # legs fixed, R = 0: the value is that of a
             return self.balance(a) <= self._balance_level(a)
 
+        shift = self.settings.balance_margin if self.params.balance_model == "support_line" else 0.0
+
         def h(s: float) -> tuple[float, float] | None:  # None: the state at s breaks its level
             q = a + s * d
-            value, level = self.balance(q), self._balance_level(q)
-            return (value, level) if value <= level else None
+            rows, level = self._rows(q), self._balance_level(q)
+            # the largest row, at most the value + shift (the candidates' margin) where valid
+            return (float(np.max(rows)), max(0.0, level + shift)) if self._value(rows) <= level else None
 
         span = self.lip * float(max(abs(d[3]), abs(d[4]))) + base
         h0, h1 = h(0.0), h(1.0)
