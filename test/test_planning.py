@@ -13,7 +13,7 @@ from mirrax_control.geometry import features, features_many
 from mirrax_control.kinematics import evaluate
 from mirrax_control.model import load_model
 from mirrax_control.params import load_params
-from mirrax_control.planning import CircleWorld, load_settings
+from mirrax_control.planning import CircleWorld, load_settings, validity
 from mirrax_control.planning.navigator import Navigator, NavState
 from mirrax_control.planning.planner import Plan, Planner, PlanStatus
 from mirrax_control.planning.settings import PlanningSettings
@@ -85,10 +85,12 @@ def candidate_rows_max(a, b, samples=201):
                for t in np.linspace(0.0, 1.0, samples))
 
 
-def test_a_motion_where_a_candidate_wheel_goes_positive_is_invalid():
+def test_a_motion_where_a_candidate_wheel_goes_positive_is_invalid(monkeypatch):
     # Both ends keep every row <= -0.005 m, but on the way the inner wheel W2 comes within a
     # control step of taking over with h > 0 (the controller's row then forbids that h to grow,
-    # and the robot stalls at the kink): the motion must not be part of a plan.
+    # and the robot stalls at the kink): the motion must not be part of a plan. The controller's
+    # own band (no widening), so that the certificate between checked states is what rejects it.
+    monkeypatch.setattr(validity, "CANDIDATE_BAND", 0.0)
     check = checker(np.zeros((0, 3)))
     a, b = np.array([0, 0, 0, 0.4086, -0.6764]), np.array([0, 0, 0, 0.3773, -0.5441])
     assert check.valid(a) and check.valid(b)

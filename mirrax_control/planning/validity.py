@@ -230,25 +230,27 @@ class ValidityChecker:
 
     def _balanced(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Every checked state keeps its balance level (-margin, ramped near the anchors);
-        between two checked states the largest row h - R (support wheel and candidates alike)
-        can exceed the mean of theirs by at most (lip |dphi| + |dR/ds|) / 2 per unit of s, and a
-        stretch is bisected until that bound stays below the larger of 0 (the controller's hard
-        constraint, and a candidate's h it does not let grow) and the ends' own (an anchor's
-        slack), at most 2^MAX_DEPTH. Certifying only the value of balance() <= 0 would let a
-        candidate wheel's h reach +balance_margin there: the robot stalled at such kinks while
-        following valid plans (README Planner)."""
+        between two checked states the value can exceed the mean of theirs by at most
+        (lip |dphi| + |dR/ds|) / 2 per unit of s, and a stretch is bisected until that bound
+        stays below the levels at its ends (at most 2^MAX_DEPTH). With the support line outside
+        the ports: certifying only h_b <= 0 between the checks would let a candidate wheel's h
+        reach +balance_margin there, which the controller does not let grow (the robot stalled
+        at such kinks while following valid plans, README Planner). With the hull or relaxed by
+        a port, the bound stays below the larger of 0 (h_b - R <= 0) and the ends' levels."""
         d = self.delta(a, b)
         base = self.ports.relaxation_lipschitz(self._state(a), self.bound(a, b))  # R along the motion
         if not d[3] and not d[4] and not base:  # legs fixed, R = 0: the value is that of a
             return self.balance(a) <= self._balance_level(a)
 
-        shift = self.settings.balance_margin if self.params.balance_model == "support_line" else 0.0
+        line = self.params.balance_model == "support_line"
 
         def h(s: float) -> tuple[float, float] | None:  # None: the state at s breaks its level
             q = a + s * d
-            rows, level = self._rows(q), self._balance_level(q)
-            # the largest row, at most the value + shift (the candidates' margin) where valid
-            return (float(np.max(rows)), max(0.0, level + shift)) if self._value(rows) <= level else None
+            value, level = self.balance(q), self._balance_level(q)
+            if value > level:
+                return None
+            strict = line and not self.ports.relaxation(self._state(q))  # see the docstring
+            return value, (level if strict else max(0.0, level))
 
         span = self.lip * float(max(abs(d[3]), abs(d[4]))) + base
         h0, h1 = h(0.0), h(1.0)
