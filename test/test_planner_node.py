@@ -118,7 +118,7 @@ def test_the_cycle_runs_while_planning_and_unreachable_goals_are_reported():
         cycles_run = ran["input"] + ran["timer"]
         assert arrived >= 0.4 * time_limit * MOCK_RATE, arrived
         assert cycles_run >= 0.8 * arrived * RATE / MOCK_RATE - 2, (ran, arrived)
-        assert commands >= cycles_run  # and each cycle published its command
+        assert commands >= cycles_run - 1  # each cycle published its command (the last one's may be in flight)
         assert np.max(np.abs(mock.q - q0)) < 1e-6  # it held still while refused and planning
         assert "no plan found" in setpoint.planning.navigator.message
         # no plan: the direct set-point, whose controller keeps the robot outside the ring
