@@ -90,13 +90,17 @@ def test_osqp_answers_equal_the_default_to_1e6_in_contact(setup):
     assert worst <= 1e-6
 
 
-def test_a_daqp_failure_falls_back_to_osqp(setup, monkeypatch):
+@pytest.mark.parametrize("goal", [
+    [2.0, 0.0, 0.0, 0.0, 0.0],      # the wheel rate limits bind: the answer is at the bounds
+    [0.02, -0.01, 0.05, 0.1, -0.1],  # near: no bound binds, the answer is the cost's minimum
+])
+def test_a_daqp_failure_falls_back_to_osqp(setup, monkeypatch, goal):
     """Should DAQP stop at its iteration limit, a cold OSQP answers (bounded like the osqp
     backend) and the step says so."""
     from mirrax_control import solvers
 
     model, params = setup
-    q, goal = np.zeros(5), np.array([2.0, 0.0, 0.0, 0.0, 0.0])  # the wheel rate limits bind
+    q, goal = np.zeros(5), np.array(goal)
     exact = Controller(model, params).step(q, goal)
     real = solvers.solve_daqp
     monkeypatch.setattr(solvers, "solve_daqp", lambda *a: (real(*a)[0], solvers.DAQP_AT_LIMIT, 1000, 0.0, None))
