@@ -13,13 +13,15 @@ from mirrax_control.model import RobotModel
 
 
 def encoder_rates(previous: np.ndarray, current: np.ndarray, dt: float, jump: float,
-                  read: np.ndarray) -> np.ndarray:
-    """Wheel rates (rad/s) over the last dt s from the wheel angles at its ends: exact however
-    irregular the samples, where a rate read at one instant times dt is not. A wheel whose angle
-    changed faster than `jump` rad/s restarted its count (a servo rebooted): `read` (its rate as
-    read) stands in for it."""
-    rates = (np.asarray(current, float) - np.asarray(previous, float)) / dt
-    return np.where(np.abs(rates) > jump, read, rates)
+                  read: np.ndarray, spans: np.ndarray | None = None) -> np.ndarray:
+    """Wheel rates (rad/s) for the last dt s from the wheel angles: exact however irregular the
+    samples, where a rate read at one instant times dt is not. `spans` (s, >= dt): the time since
+    each wheel's `previous` angle (longer for a servo that missed reads: its whole increment
+    counts now). A wheel whose angle changed faster than `jump` rad/s over its span restarted its
+    count (a servo rebooted): `read` (its rate as read) stands in for it."""
+    change = np.asarray(current, float) - np.asarray(previous, float)
+    spans = np.full(change.shape, dt) if spans is None else np.asarray(spans, float)
+    return np.where(np.abs(change) > jump * spans, read, change / dt)
 
 
 class WheelOdometry:

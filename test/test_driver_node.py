@@ -295,25 +295,31 @@ def test_odometry_follows_emulated_wheels(rig) -> None:
     _, _, probe = rig
     model = load_model()
     legs = [0.3, -0.4]
+
+    def settled() -> bool:  # standing, every servo answering (a missed read leaves a stale angle)
+        bus = probe.diag.get("driver_node: bus")
+        return (bus is not None and bus.message == "all servos responding"
+                and bool(np.all(np.abs(probe.joint_state.velocity[:4]) < 1e-6)))
+
     assert probe.drive([0.0] * 4, legs, lambda: np.allclose(probe.joint_state.position[4:], legs, atol=0.01), 30.0)
-    probe.drive([0.0] * 4, legs, lambda: False, 0.2)
+    assert probe.drive([0.0] * 4, legs, settled, 30.0)
     q0 = _odom_q(probe, legs)
     wheels = [0.6, 0.2, -0.3, 0.5]
     w0 = np.array(probe.joint_state.position[:4])
     probe.drive(wheels, legs, lambda: False, 1.0)
-    probe.drive([0.0] * 4, legs, lambda: np.all(np.abs(probe.joint_state.velocity[:4]) < 1e-6), 10.0)
+    probe.diag.clear()  # the next bus status is from after the stop
+    assert probe.drive([0.0] * 4, legs, settled, 30.0)
     probe.drive([0.0] * 4, legs, lambda: False, 0.1)
-    # the reference: each wheel's true rotation (Present Position), not the commanded rate times
-    # wheel1's time: on a busy machine the wheels do not start and stop together (a stalled
-    # driver cycle, a command that went stale, a servo re-initialised)
+    # the reference: the kinematics driven by each wheel's true rotation (Present Position), in
+    # equal parts: on a busy machine the wheels do not start and stop together (a stalled cycle,
+    # a command gone stale, a servo that missed reads), so not the commanded rates times a time
     turned = np.array(probe.joint_state.position[:4]) - w0
-    duration = turned[0] / wheels[0]  # time the wheels really turned, as wheel1 measures it
+    assert np.all(np.abs(turned) > 0.1), turned  # each wheel did turn (0.2 rad/s for 1 s at least)
     q = q0.copy()
-    u = np.concatenate([turned / duration, [0.0, 0.0]])
     for _ in range(200):
-        q = q + duration / 200 * configuration_rate(model, q, u)
+        q = q + configuration_rate(model, q, np.concatenate([turned / 200, [0.0, 0.0]]))
     got = _odom_q(probe, legs)
-    print(f"\nodometry {got[:3].round(4)} vs kinematics {q[:3].round(4)} after {duration:.2f} s")
+    print(f"\nodometry {got[:3].round(4)} vs kinematics {q[:3].round(4)} after wheel turns {turned.round(3)}")
     assert np.allclose(got[:2], q[:2], atol=0.01)
     assert got[2] == pytest.approx(q[2], abs=0.02)
 

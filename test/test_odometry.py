@@ -57,3 +57,12 @@ def test_encoder_rates_are_the_angle_increments_and_a_restarted_count_reads_its_
     np.testing.assert_array_equal(encoder_rates(previous, current, 0.25, 3.2, read), [1.0, -2.0, 0.0, 0.75])
     # exactly at the jump limit (0.8 rad in 0.25 s = 3.2 rad/s): an increment, not a restart
     np.testing.assert_array_equal(encoder_rates([0.0], [0.8], 0.25, 3.2, [0.0]), [3.2])
+
+
+def test_a_wheel_that_missed_reads_adds_its_whole_increment_when_it_answers():
+    from mirrax_control.odometry import encoder_rates
+    # 0.5 rad since its last reading 0.5 s ago (3 missed cycles of 0.125 s): 1 rad/s, within the
+    # 3.2 rad/s jump limit; all of it counts in this cycle: 0.5 rad / 0.125 s = 4 rad/s
+    np.testing.assert_array_equal(encoder_rates([0.0], [0.5], 0.125, 3.2, [9.0], [0.5]), [4.0])
+    # the same increment within one cycle is faster than the jump limit: the rate read
+    np.testing.assert_array_equal(encoder_rates([0.0], [0.5], 0.125, 3.2, [9.0], [0.125]), [9.0])

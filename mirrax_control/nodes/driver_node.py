@@ -130,7 +130,8 @@ class DriverNode(DriverLifecycle):
         self._backoff, self._next_attempt = 0.1, 0.0
         self._last_error = ""
         self._last_read: float | None = None
-        self._last_wheels = np.zeros(4)  # wheel angles (rad) at _last_read
+        self._last_wheels = np.zeros(4)  # each wheel's last angle read (rad) and its time (s)
+        self._wheel_times = np.zeros(4)
         self._next_recover = self._next_diag = 0.0
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -306,16 +307,24 @@ class DriverNode(DriverLifecycle):
         self.joint_pub.publish(js)
         if self.odometry is None:
             return
-        # the wheels' angle increments since the last cycle (a stalled cycle's whole dt counts);
-        # a wheel whose count restarted: the rate it reads, for at most the time the bus
-        # watchdog lets the wheels run unattended
+        # the wheels' angle increments since their last reading (a stalled cycle's whole dt
+        # counts; a servo that missed reads adds its increment when it answers again); a wheel
+        # whose count restarted: the rate it reads, for at most the time the bus watchdog lets
+        # the wheels run unattended
         wheels = self.chain.position[:4].copy()
+        answered = np.array([self.chain.status[j].responding for j in range(4)])
         dt = 0.0 if self._last_read is None else now - self._last_read
         rates = np.zeros(4)
         if dt > 0.0:
             read = self.chain.velocity[:4] * min(1.0, self._odom_dt_max / dt)
-            rates = encoder_rates(self._last_wheels, wheels, dt, 2.0 * self.chain.cfg.wheel_velocity_limit, read)
-        self._last_read, self._last_wheels = now, wheels
+            rates = np.where(answered, encoder_rates(
+                self._last_wheels, wheels, dt, 2.0 * self.chain.cfg.wheel_velocity_limit, read,
+                now - self._wheel_times), 0.0)
+        else:
+            self._last_wheels, self._wheel_times = wheels, np.full(4, now)
+        self._last_read = now
+        self._last_wheels = np.where(answered, wheels, self._last_wheels)
+        self._wheel_times = np.where(answered, now, self._wheel_times)
         self.odometry.update(np.concatenate([rates, self.chain.velocity[4:6]]), dt, self.chain.position[4:6])
         x, y, theta = self.odometry.pose
         vx, vy, wz = self.odometry.twist
