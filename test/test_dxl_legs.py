@@ -79,7 +79,10 @@ def test_power_up_across_the_leg_range(bus: Emulator) -> None:
         for leg in (0, 1):
             bus.power_cycle(5 + leg, shaft_ticks(phis[leg], leg))
         logs: list[str] = []
-        chain = new_chain(bus, logs)  # a fresh driver: no angle from before
+        # a fresh driver: no angle from before; a status margin no scheduling delay of the
+        # in-process emulator reaches (no packet is lost here: under --load 2 a ping timed out
+        # at 200 ms and phi1 was "not responding" instead of refused)
+        chain = new_chain(bus, logs, timeout_margin_ms=2000.0)
         chain.connect(strict=False)
         for leg, name in enumerate(("phi1", "phi2")):
             joint, dxl_id = 4 + leg, 5 + leg
