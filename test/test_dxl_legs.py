@@ -189,12 +189,16 @@ def test_drive_mode_reverse_and_time_based_bits_are_cleared(bus: Emulator) -> No
 def test_out_of_limit_leg_commands_are_clamped_in_the_chain(bus: Emulator) -> None:
     chain = new_chain(bus, [])
     chain.connect(strict=True)
-    chain.cycle(np.zeros(4), [5.0, -5.0])
+
+    def goals() -> list[int]:
+        return [bus.value(5, ct.GOAL_POSITION), bus.value(6, ct.GOAL_POSITION)]
+
+    # cycles until written: a stall of this busy process between the re-arm and the write can
+    # trip the bus watchdog, and the servos refuse goals until a health read re-arms them
     # 3.2 rad x 3 = 9.6 rad = 6258.2 ticks; phi2: -3.2 rad x 3 x (-1) = 6258.2 ticks
-    assert [bus.value(5, ct.GOAL_POSITION), bus.value(6, ct.GOAL_POSITION)] == [6258, 6258]
-    chain.cycle(np.zeros(4), [-5.0, 5.0])
+    assert drive(chain, [5.0, -5.0], lambda: goals() == [6258, 6258]), goals()
     # -0.1 rad x 3 = -0.3 rad = -195.6 ticks; phi2: 0.1 x 3 x (-1) = -195.6
-    assert [bus.value(5, ct.GOAL_POSITION), bus.value(6, ct.GOAL_POSITION)] == [-196, -196]
+    assert drive(chain, [-5.0, 5.0], lambda: goals() == [-196, -196]), goals()
     chain.shutdown(keep_leg_torque=False)
 
 
