@@ -65,10 +65,11 @@ class StepStatus:
 
     @cached_property
     def active(self) -> tuple[str, ...]:
-        """The rows at their bound (named when asked for: diagnostics, not the command)."""
+        """The rows at their bound (named when asked for: diagnostics, not the command); a
+        constraint of several rows (balance_period.py) named once."""
         if not self.ok or not len(self.slack):
             return ()
-        return self.labels.pick(np.flatnonzero(self.slack <= self.tolerance).tolist())
+        return tuple(dict.fromkeys(self.labels.pick(np.flatnonzero(self.slack <= self.tolerance).tolist())))
 
     def h_max(self, family: str) -> float:
         """Largest h of a family (-inf when it has no rows)."""

@@ -153,8 +153,9 @@ def support_line_rows(params: ControllerParams, q: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
     """The support_line rows by the README's rule: the wheel nearest x_b (ties: the smaller h),
     on the CoM's side; and the wheels within one control step of becoming nearest, with the side
-    flipped for a wheel across x_b, whose rows only keep their h from growing. Coefficients on
-    q_dot (k, 5) from central differences of support_line_h, upper bounds, h, wheel indices."""
+    flipped for a wheel across x_b, whose rows only keep their h from growing; each row as its four
+    pieces over the period (over_period_by_hand). Coefficients on q_dot (4k, 5) from central
+    differences of support_line_h, upper bounds, h, and the k wheel indices."""
     phi, d_b, eta = q[3:5], params.balance_margin, params.eta_balance
     y = wheel_centres(phi)[:, 1]
     side = 1.0 if com(phi)[1] >= 0 else -1.0
@@ -164,19 +165,26 @@ def support_line_rows(params: ControllerParams, q: np.ndarray
     ties = [i for i in range(4) if abs(y[i]) - nearest <= 1e-9]
     w = min(ties, key=lambda i: support_line_h(phi, i, side, d_b))
     wheels = [w] + [i for i in range(4) if i != w and abs(y[i]) - nearest <= band[i]]
-    g, upper, h = [], [], []
+    g, upper, h, curv = [], [], [], []
     for i in wheels:
         s = side if (y[i] >= 0) == (y[w] >= 0) else -side
         h.append(support_line_h(phi, i, s, d_b))
         g.append(np.r_[0.0, 0.0, 0.0, central_diff(lambda p, i=i, s=s: support_line_h(p, i, s, d_b), phi)])
         upper.append(-eta * (h[-1] if i == w else min(h[-1], 0.0)))
-    return np.array(g), np.array(upper), np.array(h), wheels
+        # |d^2 h / d phi_j^2| is largest where cos(phi_j) = 1 (h is linear in the cos(phi_j)):
+        # a second difference there, times the leg's turn in one period.
+        curv.append([abs(second_diff(lambda x, i=i, s=s, j=j: support_line_h(
+            np.where(np.arange(2) == j, x, phi), i, s, d_b), 0.0)) * params.dt * params.u_lim[4 + j]
+            for j in (0, 1)])
+    g, upper, h = over_period_by_hand(np.array(g), np.array(upper), np.array(h), np.array(curv))
+    return g, upper, h, wheels
 
 
 def support_polygon_rows(params: ControllerParams, q: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One row per facet of scipy's hull of the wheel centres: h = d_b - (CoM's distance inside),
-    J_e q_dot <= -eta_b h_e (Eq. 20), gradients by central differences with the facet held."""
+    J_e q_dot <= -eta_b h_e (Eq. 20), gradients by central differences with the facet held; each
+    row as its four pieces over the period (over_period_by_hand)."""
     def facet_h(phi: np.ndarray, a: int, b: int, inside: np.ndarray) -> float:
         p, c = wheel_centres(phi), com(phi)
         t = p[b] - p[a]
@@ -188,12 +196,50 @@ def support_polygon_rows(params: ControllerParams, q: np.ndarray
     points = wheel_centres(phi)
     hull = ConvexHull(points)
     inside = points[hull.vertices].mean(axis=0)
-    g, upper, h = [], [], []
+    g, upper, h, curv = [], [], [], []
     for a, b in hull.simplices:
         h.append(facet_h(phi, a, b, inside))
         g.append(np.r_[0.0, 0.0, 0.0, central_diff(lambda p, a=a, b=b: facet_h(p, a, b, inside), phi)])
         upper.append(-params.eta_balance * h[-1])
-    return np.array(g), np.array(upper), np.array(h)
+        # n.(c - p_a) = n.(c - p_b): the mean of the bounds from either end
+        curv.append(0.5 * (np.array(facet_curvature_by_hand(params, phi, a, b))
+                           + facet_curvature_by_hand(params, phi, b, a)))
+    return over_period_by_hand(np.array(g), np.array(upper), np.array(h), np.array(curv))
+
+
+def second_diff(f: Callable[[float], float], x: float, eps: float = 1e-4) -> float:
+    return (f(x + eps) - 2.0 * f(x) + f(x - eps)) / eps**2
+
+
+def over_period_by_hand(g: np.ndarray, upper: np.ndarray, h: np.ndarray, curv: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """constraints/balance_period.py: each row J w + 1/2 sum_j k_j |w_j| <= upper as the four
+    rows of the sign pairs (+,+), (+,-), (-,+), (-,-) on the leg columns."""
+    out = []
+    for row, k in zip(g, curv):
+        for s1, s2 in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+            out.append(row + np.r_[0.0, 0.0, 0.0, 0.5 * s1 * k[0], 0.5 * s2 * k[1]])
+    return np.array(out).reshape(-1, 5), np.repeat(upper, 4), np.repeat(h, 4)
+
+
+def facet_curvature_by_hand(params: ControllerParams, phi: np.ndarray, a: int, b: int) -> list[float]:
+    """The bound on |d^2 h_e / ds^2| per |phi_j| turned that balance_period.py states (h_e =
+    d_b - n.(c - p_a) of the facet p_a p_b), written again with the geometry from the parameter
+    file; that it bounds the exact h is test_balance_period's check."""
+    leg = [i - 1 for i in FLAT["robot.wheel_leg"]]
+    dist = FLAT["robot.wheel_distance"]
+    mass = FLAT["robot.base_mass"] + 2 * FLAT["robot.leg_mass"] + 4 * FLAT["robot.wheel_mass"]
+    mu = [(FLAT["robot.leg_mass"] * FLAT["robot.leg_com_distance"]
+           + FLAT["robot.wheel_mass"] * sum(d for i, d in enumerate(dist) if leg[i] == j)) / mass for j in (0, 1)]
+    reach = [params.dt * params.u_lim[4 + j] for j in (0, 1)]
+    alpha = [dist[a] * (leg[a] == j) + dist[b] * (leg[b] == j) for j in (0, 1)]  # |t'| per |dphi_j|
+    beta = [mu[j] + dist[a] * (leg[a] == j) for j in (0, 1)]                     # |(c - p_a)'|
+    ax, bx = np.dot(alpha, reach), np.dot(beta, reach)
+    p = wheel_centres(phi)
+    length = np.linalg.norm(p[b] - p[a]) - ax
+    arm = np.linalg.norm(com(phi) - p[a]) + bx
+    return [arm * (alpha[j] * reach[j] / length + 3 * ax * alpha[j] / length**2)
+            + 2 * ax * beta[j] / length + beta[j] * reach[j] for j in (0, 1)]
 
 
 def paper_qp(model: RobotModel, params: ControllerParams, q: np.ndarray, q_goal: np.ndarray,

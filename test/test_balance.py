@@ -229,6 +229,9 @@ def test_the_other_sides_candidate_row_binds() -> None:
     # flipped) is h_W3 = d_b - (y_com - y_W3) = d_b + k (b - a) - 0.1215 b, kept as
     # dh_W3/dt <= -eta_b min(h_W3, 0). Folding leg 1 towards 90 deg raises h_W3 (0.080 per rad)
     # faster than h_W2 (0.037 per rad): the W3 row, not the support wheel's, limits the fold.
+    # Over the period (constraints/balance_period.py) the row gains 1/2 sum_j k_j |phi_j_dot|,
+    # k_j = |d^2 h_W3 / d phi_j^2|max dt u_lim: k dt 0.8 for leg 1, (0.1215 - k) dt 0.8 for leg 2;
+    # at the answer phi1_dot > 0 and phi2_dot < 0 (below), so the (+, -) piece is the one that binds.
     phi1, phi2 = np.radians(74.0), np.radians(-109.0)
     k, inner, eta_b = (0.3 * 0.23 + 1.15 * (0.1215 + 0.4005)) / 8.07, 0.1215, 1.0
     a, b = np.cos(phi1), -np.cos(phi2)
@@ -244,7 +247,10 @@ def test_the_other_sides_candidate_row_binds() -> None:
     def project(g: np.ndarray, bound: float) -> np.ndarray:  # min |x - free|^2 s.t. g x <= bound
         return free - max(0.0, g @ free - bound) / (g @ g) * g
 
-    expected = project(grad_w3, -eta_b * h_w3)
+    reach = PARAMS.dt * 0.8
+    piece = grad_w3 + 0.5 * np.array([k * reach, -(inner - k) * reach])
+    expected = project(piece, -eta_b * h_w3)
+    assert expected[0] > 0.0 > expected[1]
     assert grad_w2 @ expected < -eta_b * h_w2 - 1e-3  # the support wheel's row is slack there
     w2_only = project(grad_w2, -eta_b * h_w2)          # what dropping the W3 row would command
     assert w2_only[0] > expected[0] + 0.1

@@ -12,14 +12,16 @@ Both legs towards -y_b (the paper's Q4, e.g. 120/-140 deg: wheel 2): sigma = -1,
 One leg each way: the nearest wheel lies on the side opposite the CoM, so h_b = d_b - |p_com,y|
 - |p_w,y|, which is continuous where the CoM crosses the axis; it is violated near the straight
 line. The row is J_b v <= -eta_b h_b (Eq. 20); h_b depends on phi only. In the status, the
-family's first h is h_b itself (the support wheel's). Inside a port every row is relaxed to
-h_b - R(q) (port_support.py), and its coefficients gain -dR/dq.
+family's first h is h_b itself (the support wheel's). Each row is made to hold at the next sample,
+over the period's leg motion, as 4 rows (balance_period.py). Inside a port every row is relaxed
+to h_b - R(q) (port_support.py), and its coefficients gain -dR/dq.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from mirrax_control.constraints import Rows, minus_inf
+from mirrax_control.constraints.balance_period import line_curvature, over_period
 from mirrax_control.constraints.port_support import PortSupport
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
@@ -72,6 +74,7 @@ class SupportLine:
         reach = params.dt * float(np.max(params.u_lim[4:])) * model.wheel_distance
         self._band = (reach + reach.min() + band_extra).tolist()
         self._labels = [f"balance:support_line:W{w + 1}" for w in range(4)]
+        self._curvature = line_curvature(model, params)
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         wheels, h, grad = _candidates(state, self._margin, self._band)
@@ -83,5 +86,6 @@ class SupportLine:
         # A candidate (not yet the support wheel) may have h > 0 while h_b <= 0: its row only
         # stops that h from growing, so that it never drives a balanced robot at rest.
         upper = [-eta * h[0], *(-eta * min(hi, 0.0) for hi in h[1:])]
-        return Rows(g, minus_inf(len(h)), np.array(upper), np.array(h),
-                    tuple(self._labels[w] for w in wheels))
+        g, upper, h, labels = over_period(g, np.array(upper), np.array(h),
+                                          [self._labels[w] for w in wheels], self._curvature[wheels])
+        return Rows(g, minus_inf(len(h)), upper, h, labels)

@@ -5,14 +5,20 @@ One row per hull edge (a -> b, counter-clockwise, interior on the left):
 the margin minus the CoM c's distance inside that edge, and J_e v <= -eta_b h_e as Eq. (20).
 The hull is rebuilt at every q (monotone chain), so a wheel that falls inside the triangle of the
 other three drops out; when all wheels are collinear the hull is one segment with both
-orientations, and h = d_b + |distance| > 0: unbalanced. Inside a port every row is relaxed to
-h_e - R(q) (port_support.py), and its coefficients gain -dR/dq.
+orientations, and h = d_b + |distance| > 0: unbalanced. Each row is made to hold at the next
+sample, over the period's leg motion, as 4 rows (balance_period.py). Inside a port every row is
+relaxed to h_e - R(q) (port_support.py), and its coefficients gain -dR/dq.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from mirrax_control.constraints import Rows, minus_inf
+from mirrax_control.constraints.balance_period import (
+    leg_reach,
+    over_period,
+    polygon_curvature,
+)
 from mirrax_control.constraints.port_support import PortSupport
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
@@ -43,6 +49,13 @@ def hull(points: np.ndarray) -> list[int]:
 
 def edge_margins(state: KinematicState, margin: float) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """h_e of every hull edge (k,), their gradients with respect to phi (k, 2), and labels."""
+    h, grad, labels, _ = _edges(state, margin)
+    return h, grad, labels
+
+
+def _edges(state: KinematicState, margin: float
+           ) -> tuple[np.ndarray, np.ndarray, list[str], tuple[np.ndarray, np.ndarray]]:
+    """edge_margins and the edges' wheel indices (a, b)."""
     p, jp, c, jc = state.wheels, state.wheels_jac, state.com, state.com_jac
     vertices = hull(p)
     a_idx = np.array(vertices)
@@ -57,7 +70,7 @@ def edge_margins(state: KinematicState, margin: float) -> tuple[np.ndarray, np.n
     dlength = np.einsum("ki,kij->kj", t, dt) / length[:, None]
     ddist = dcross / length[:, None] - (cross / length**2)[:, None] * dlength
     labels = [f"balance:edge:W{i + 1}-W{j + 1}" for i, j in zip(a_idx, b_idx)]
-    return margin - dist, -ddist, labels
+    return margin - dist, -ddist, labels, (a_idx, b_idx)
 
 
 class SupportPolygon:
@@ -67,11 +80,14 @@ class SupportPolygon:
                  support: PortSupport | None = None) -> None:
         self._margin, self._eta = params.balance_margin, params.eta_balance
         self._support = support
+        self._model, self._reach = model, leg_reach(params)
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
-        h, grad, labels = edge_margins(state, self._margin)
+        h, grad, labels, (a, b) = _edges(state, self._margin)
         g = np.zeros((len(h), 5))
         g[:, 3:5] = grad
         if self._support is not None:
             h, g = self._support.apply(state, h, g)
-        return Rows(g, minus_inf(len(h)), -self._eta * h, h, tuple(labels))
+        g, upper, h, labels = over_period(g, -self._eta * h, h, labels,
+                                          polygon_curvature(self._model, self._reach, state, a, b))
+        return Rows(g, minus_inf(len(h)), upper, h, labels)

@@ -1,0 +1,86 @@
+"""The balance rows over one control period: Eq. (20) made to hold at the next sample.
+
+Eq. (20), J_b v <= -eta_b h_b, bounds dh_b/dt at the sample. The command is then held for the
+period T (the legs turn at constant rates w = (phi1_dot, phi2_dot): the servoed joints, and the
+simulator's Euler step), and h_b, a function of phi only, is not linear in phi: over the period
+  h(phi + T w) = h(phi) + T J_b w + r,   r <= 1/2 max_s |d^2/ds^2 h(phi + s T w)|  (Lagrange).
+While the robot slides along h_b = 0 each period adds r, and the row takes back only eta_b T of
+h (5 % at 20 Hz), so h_b settles at r / (eta_b T) above 0 (the +1.1e-4 m of issue 10).
+
+A bound r <= 1/2 T sum_j k_j |w_j|, linear in |w_j|, makes the row exact for the sampled system:
+  J_b w + 1/2 sum_j k_j |w_j| <= -eta_b h   =>   h(next sample) <= (1 - eta_b T) h(now),
+as 4 linear rows, one for each sign pair s in {+-1}^2 (max_s s.x = |x|): J_b + 1/2 (s_1 k_1,
+s_2 k_2) on the leg columns. v = 0 still satisfies them wherever h <= 0, so a balanced robot at
+rest is never pushed; only leg motion towards (and along) the boundary is slowed. The k_j use
+|w_j| <= X_j / T, X_j = T u_lim(phi_j) (the rate rows), through x_j x_i <= x_j X_i, x = T |w|:
+- support line (balance_line.py): h = d_b - sigma (c_y - y_i) with every mass at l cos(phi_j)
+  in y, so h = const + sum_j a_ij cos(phi_j), a_ij = sigma (l_i [j = leg of wheel i] - mu_j),
+  mu_j = the leg's mass moment / total mass; |d^2 cos| <= 1 gives k_ij = |a_ij| X_j.
+- support polygon (balance_polygon.py): h_e = d_b - n.(c - a), n the unit normal of the edge
+  t = b - a. Every point moves on its leg as l d(phi_j) (|p'| <= l x_j, |p''| <= l x_j^2 along
+  s), so |t'| <= alpha.x, |(c - a)'| <= beta.x (alpha: the edge wheels' l on their legs; beta:
+  mu plus wheel a's l) and |n'| <= |t'| / |t|, |n''| <= |t''| / |t| + 3 |t'|^2 / |t|^2, so
+  |f''| <= W (alpha_j X_j / T_e + 3 alpha.X alpha_j / T_e^2) + 2 alpha.X beta_j / T_e + beta_j X_j
+  per x_j, with W = |c - a| + beta.X and T_e = |t| - alpha.X bounding them over the period
+  (and the same with c - b: k is the mean of the two).
+Inside a port the relaxation R(q) (port_support.py) is subtracted after this; its own curvature
+is not bounded here.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mirrax_control.kinematics import KinematicState
+from mirrax_control.model import RobotModel
+from mirrax_control.params import ControllerParams
+
+SIGNS = np.array(((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)))
+PIECES = len(SIGNS)  # rows per balance constraint
+
+
+def leg_reach(params: ControllerParams) -> np.ndarray:
+    """X_j = T u_lim(phi_j) (rad): the most a leg turns in one period, (2,)."""
+    return params.dt * params.u_lim[4:6]
+
+
+def line_curvature(model: RobotModel, params: ControllerParams) -> np.ndarray:
+    """k_ij = |a_ij| X_j of the support line through wheel i, (4, 2)."""
+    mu = model.leg_moment / model.total_mass
+    own = np.zeros((4, 2))
+    own[np.arange(4), model.wheel_leg] = model.wheel_distance
+    return np.abs(own - mu[None]) * leg_reach(params)[None]
+
+
+def polygon_curvature(model: RobotModel, reach: np.ndarray, state: KinematicState,
+                      a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """k_ej of the hull edges a[e] -> b[e] (wheel indices) at this state, (k, 2): the mean of the
+    bounds with c - a and with c - b (f is either; the mean of two bounds is one, and mirrored
+    configurations get mirrored rows)."""
+    rows = np.arange(len(a))
+    alpha = np.zeros((len(a), 2))
+    np.add.at(alpha, (rows, model.wheel_leg[a]), model.wheel_distance[a])
+    np.add.at(alpha, (rows, model.wheel_leg[b]), model.wheel_distance[b])
+    alpha_x = alpha @ reach
+    p = state.wheels
+    length = np.linalg.norm(p[b] - p[a], axis=1) - alpha_x        # T_e
+    total = np.zeros((len(a), 2))
+    for end in (a, b):
+        beta = np.tile(model.leg_moment / model.total_mass, (len(a), 1))
+        beta[rows, model.wheel_leg[end]] += model.wheel_distance[end]
+        arm = np.linalg.norm(state.com[None] - p[end], axis=1) + beta @ reach  # W
+        total += (arm[:, None] * (alpha * reach / length[:, None]
+                                  + 3.0 * (alpha_x / length**2)[:, None] * alpha)
+                  + 2.0 * (alpha_x / length)[:, None] * beta + beta * reach)
+    return 0.5 * total
+
+
+def over_period(g: np.ndarray, upper: np.ndarray, h: np.ndarray, labels: Sequence[str],
+                curvature: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Each row g v <= upper with its k (m, 2) as its PIECES rows g + 1/2 (s_1 k_1, s_2 k_2) on the
+    leg columns; upper, h and the label repeated (the pieces are one constraint)."""
+    rows = np.repeat(g, PIECES, axis=0)
+    rows[:, 3:5] += 0.5 * (SIGNS[None] * curvature[:, None, :]).reshape(-1, 2)
+    return (rows, np.repeat(upper, PIECES), np.repeat(h, PIECES),
+            tuple(label for label in labels for _ in range(PIECES)))
