@@ -24,7 +24,7 @@ rest is never pushed; only leg motion towards (and along) the boundary is slowed
   per x_j, with W = |c - a| + beta.X and T_e = |t| - alpha.X bounding them over the period
   (and the same with c - b: k is the mean of the two).
 Inside a port the relaxation R(q) (port_support.py) is subtracted after this; its own curvature
-is not bounded here.
+is not bounded here, nor is anything with enable_rate_limits off (the legs are then unbounded).
 """
 from __future__ import annotations
 
@@ -53,27 +53,31 @@ def line_curvature(model: RobotModel, params: ControllerParams) -> np.ndarray:
     return np.abs(own - mu[None]) * leg_reach(params)[None]
 
 
-def polygon_curvature(model: RobotModel, reach: np.ndarray, state: KinematicState,
-                      a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """k_ej of the hull edges a[e] -> b[e] (wheel indices) at this state, (k, 2): the mean of the
-    bounds with c - a and with c - b (f is either; the mean of two bounds is one, and mirrored
-    configurations get mirrored rows)."""
-    rows = np.arange(len(a))
-    alpha = np.zeros((len(a), 2))
-    np.add.at(alpha, (rows, model.wheel_leg[a]), model.wheel_distance[a])
-    np.add.at(alpha, (rows, model.wheel_leg[b]), model.wheel_distance[b])
-    alpha_x = alpha @ reach
-    p = state.wheels
-    length = np.linalg.norm(p[b] - p[a], axis=1) - alpha_x        # T_e
-    total = np.zeros((len(a), 2))
-    for end in (a, b):
-        beta = np.tile(model.leg_moment / model.total_mass, (len(a), 1))
-        beta[rows, model.wheel_leg[end]] += model.wheel_distance[end]
-        arm = np.linalg.norm(state.com[None] - p[end], axis=1) + beta @ reach  # W
-        total += (arm[:, None] * (alpha * reach / length[:, None]
-                                  + 3.0 * (alpha_x / length**2)[:, None] * alpha)
-                  + 2.0 * (alpha_x / length)[:, None] * beta + beta * reach)
-    return 0.5 * total
+class PolygonCurvature:
+    """k_ej of hull edges at a state; alpha and beta of every wheel pair and end, tabled once."""
+
+    def __init__(self, model: RobotModel, params: ControllerParams) -> None:
+        self._reach = leg_reach(params)
+        per_leg = np.zeros((4, 2))  # l_i on wheel i's leg
+        per_leg[np.arange(4), model.wheel_leg] = model.wheel_distance
+        self._alpha = per_leg[:, None] + per_leg[None]                 # (4, 4, 2): edge i -> j
+        self._beta = model.leg_moment / model.total_mass + per_leg     # (4, 2): c - p_i
+        self._alpha_x, self._beta_x = self._alpha @ self._reach, self._beta @ self._reach
+
+    def __call__(self, state: KinematicState, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(k, 2) for the edges a[e] -> b[e] (wheel indices): the mean of the bounds with c - a
+        and with c - b (f is either; the mean of two bounds is one, and mirrored configurations
+        get mirrored rows)."""
+        reach, alpha, alpha_x = self._reach, self._alpha[a, b], self._alpha_x[a, b][:, None]
+        p = state.wheels
+        length = np.linalg.norm(p[b] - p[a], axis=1)[:, None] - alpha_x   # T_e
+        total = np.zeros((len(a), 2))
+        for end in (a, b):
+            beta = self._beta[end]
+            arm = np.linalg.norm(state.com[None] - p[end], axis=1)[:, None] + self._beta_x[end][:, None]  # W
+            total += (arm * (alpha * reach / length + 3.0 * (alpha_x / length**2) * alpha)
+                      + 2.0 * (alpha_x / length) * beta + beta * reach)
+        return 0.5 * total
 
 
 def over_period(g: np.ndarray, upper: np.ndarray, h: np.ndarray, labels: Sequence[str],

@@ -14,11 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from mirrax_control.constraints import Rows, minus_inf
-from mirrax_control.constraints.balance_period import (
-    leg_reach,
-    over_period,
-    polygon_curvature,
-)
+from mirrax_control.constraints.balance_period import PolygonCurvature, over_period
 from mirrax_control.constraints.port_support import PortSupport
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
@@ -80,7 +76,7 @@ class SupportPolygon:
                  support: PortSupport | None = None) -> None:
         self._margin, self._eta = params.balance_margin, params.eta_balance
         self._support = support
-        self._model, self._reach = model, leg_reach(params)
+        self._curvature = PolygonCurvature(model, params)
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         h, grad, labels, (a, b) = _edges(state, self._margin)
@@ -89,5 +85,5 @@ class SupportPolygon:
         if self._support is not None:
             h, g = self._support.apply(state, h, g)
         g, upper, h, labels = over_period(g, -self._eta * h, h, labels,
-                                          polygon_curvature(self._model, self._reach, state, a, b))
+                                          self._curvature(state, a, b))
         return Rows(g, minus_inf(len(h)), upper, h, labels)
