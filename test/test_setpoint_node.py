@@ -194,7 +194,8 @@ def test_stale_pose_stops_the_wheels_and_tracking_resumes():
         after = cycles.since(mark)
         assert_stale_exactly_when_an_input_is_old(after)
         first = next(i for i, c in enumerate(after) if c.mode is Mode.STALE_INPUT)
-        assert all(c.mode is Mode.STALE_INPUT for c in after[first:])
+        # (a pose in flight when they stopped may still arrive: fresh by its stamp for a while)
+        assert after[-1].mode is Mode.STALE_INPUT
         assert first == 0 or after[first - 1].pose_age <= TIMEOUT  # the first cycle past it
         n = len(wheels.messages)
         assert r.spin_until(lambda: len(wheels.messages) >= n + 5, 5.0)
@@ -333,6 +334,8 @@ def test_trigger_input_runs_a_cycle_on_each_pose_with_low_latency():
         for c in window:  # the watchdog runs a cycle only when no pose did for 1.5 periods
             if c.source == "timer":
                 assert c.now - max((t for t in inputs if t < c.now), default=-math.inf) >= WATCHDOG
+        # the status of a tracking cycle (a busy machine may leave the last one stale)
+        assert r.spin_until(lambda: "backend" in diag_values(diags.last), 5.0)
         values = diag_values(diags.last)
         assert values["trigger"] == "input"
         # the default solver, no fallback

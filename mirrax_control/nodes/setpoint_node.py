@@ -283,8 +283,8 @@ class SetpointNode(Node):
                                                                  target, obstacles, walls)
             status = self.result.status
             balance_active = any(label.startswith("balance") for label in status.active)
-            mode = self.logic.update(now, GoalError.of(q, q_goal), status.ok, self.result.q_dot,
-                                     balance_active)
+            mode = self.logic.update(now, GoalError.of(self.inputs.q(), q_goal), status.ok, self.result.q_dot,
+                                     balance_active)  # reached by the measurement, not the prediction
             self.detail = {Mode.SOLVER_FAILURE: status.reason,
                            Mode.BALANCE_LIMITED: ", ".join(a for a in status.active
                                                            if a.startswith("balance"))}.get(mode, "")
