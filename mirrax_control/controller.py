@@ -118,11 +118,11 @@ def check_array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> 
 class Controller:
     def __init__(self, model: RobotModel, params: ControllerParams,
                  backend: Backend | None = None, ports: np.ndarray | None = None,
-                 held: bool = False) -> None:
+                 hold: float = 0.0) -> None:
         """backend: instead of params.backend's (the benchmark's OSQP without its fallback);
         ports: (k, 6) world/ports.py, where balance is relaxed (set .support.ports to change);
-        held: the safety rows also for the command held past its period (constraints/held.py:
-        legs position-commanded one period ahead, as over ROS)."""
+        hold: > 0: the safety rows also for a command held up to `hold` s past its period
+        (constraints/held.py: legs position-commanded one period ahead, as over ROS)."""
         self.model = model
         self.params = params
         self.support = PortSupport(params, ports)
@@ -131,7 +131,7 @@ class Controller:
         self._u_lim = params.u_lim.tolist()
         self._walls = WallCollision(model, params) if params.enable_collision else None
         self._names = [family.name for family in self._families] + ["walls"] * bool(self._walls)
-        self._held = held
+        self._hold = hold
         self.fallbacks = 0  # steps so far in which the backend's fallback ran (diagnostics)
 
     @property
@@ -154,8 +154,9 @@ class Controller:
             rows.append(_NO_ROWS if walls is None else self._walls.rows(
                 state, check_walls(walls) if isinstance(walls, np.ndarray) else walls))
         names = self._names
-        if self._held:
-            rows.append(held_rows(state, [r for name, r in zip(names, rows) if name in HELD_FAMILIES]))
+        if self._hold > 0.0:
+            rows.append(held_rows(state, [r for name, r in zip(names, rows) if name in HELD_FAMILIES],
+                                  self.params.dt, self._hold))
             names = [*names, "held"]
         g, lower, upper, h, labels = zip(*rows)
         p = _EYE + self.params.damping * (state.a.T @ state.a) if self.params.damping else _EYE

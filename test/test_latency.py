@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mirrax_control.constraints.held import held_rate_map
+from mirrax_control.constraints.held import held_rate_map, hold_average
 from mirrax_control.controller import Controller
 from mirrax_control.kinematics import actuation_matrix, evaluate
 from mirrax_control.latency.commands import CommandLog
@@ -116,8 +116,8 @@ def test_the_held_rate_is_the_least_squares_base_rate_of_the_wheels_with_the_leg
 
 def test_with_held_rows_the_command_stays_safe_after_the_legs_stop():
     """Near an obstacle, with the legs unfolding: the controller's v keeps dh/dt <= -eta h, and
-    so does the held rate M v with the rows; without them the held rate closes on the obstacle
-    faster than Eq. (17) allows. The clearance along each rate is measured by world/clearance.py,
+    so does the average rate over the longest hold with the rows; without them that rate closes
+    on the obstacle faster than Eq. (17) allows. The clearance along each rate is measured by world/clearance.py,
     not by the rows."""
     params = load_params()
     q = np.array([1.30, 0.0, 0.0, math.radians(30), math.radians(-130)])
@@ -129,10 +129,13 @@ def test_with_held_rows_the_command_stays_safe_after_the_legs_stop():
         return (clearance(MODEL, q + eps * rate, obstacles, None)
                 - clearance(MODEL, q, obstacles, None)) / eps
 
+    hold = TIMEOUT - params.dt  # until the robot's command timeout stops the wheels
     plain = Controller(MODEL, params).step(q, goal, obstacles)
-    held = Controller(MODEL, params, held=True).step(q, goal, obstacles)
+    held = Controller(MODEL, params, hold=hold).step(q, goal, obstacles)
     assert plain.status.ok and held.status.ok
-    m = held_rate_map(plain.state)
+    m = hold_average(plain.state, params.dt, hold)  # the average rate over the longest hold
+    np.testing.assert_allclose(m, (params.dt * np.eye(5) + hold * held_rate_map(plain.state))
+                               / TIMEOUT, atol=1e-12)
     assert any(label.startswith("held:") for label in held.status.labels.pick(
         range(len(held.status.labels))))
     c0 = clearance(MODEL, q, obstacles, None)

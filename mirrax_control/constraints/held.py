@@ -9,10 +9,13 @@ of Eq. (1),
 
     q_dot_held = M v,   M = [A_b^+ A_w; 0],   i.e. base  v_b + A_b^+ A_phi v_phi,  legs 0.
 
-Each safety row lower <= G v <= upper (Eq. 6: dh/dq v <= -eta h) is repeated as G M v within
-the same bounds, so that h_dot <= -eta h holds both while the legs move and after they stop:
-the command is safe for as long as it is held (up to the robot's command timeout, which stops
-the wheels). A leg-only row (balance: h_b depends on phi alone) gives G M = 0, always met.
+Held for T >= dt the robot moves dt v + (T - dt) M v, linear in T; the robot's command timeout
+ends it (the wheels stop) at T = dt + hold at the latest. Each safety row lower <= G v <= upper
+(Eq. 6: dh/dq v <= -eta h, the rate over the first period) is repeated for the average rate over
+the longest hold, w = (dt v + hold M v) / (dt + hold): both ends of the hold are then safe, and
+so, to first order, is every hold in between. (Requiring M v itself to be safe deadlocks a leg
+motion against a wall, as in a port's tube.) A leg-only row (balance: h_b depends on phi alone)
+gives G M = 0.
 """
 from __future__ import annotations
 
@@ -47,12 +50,19 @@ def held_rate_map(state: KinematicState) -> np.ndarray:
     return m
 
 
-def held_rows(state: KinematicState, rows: Sequence[Rows]) -> Rows:
-    """The rows of `rows` (the safety families') for the held rate M v, in one block."""
+def hold_average(state: KinematicState, dt: float, hold: float) -> np.ndarray:
+    """(dt I + hold M) / (dt + hold) (5, 5): the average rate over a command held `hold` s past
+    its period dt."""
+    return (dt * np.eye(5) + hold * held_rate_map(state)) / (dt + hold)
+
+
+def held_rows(state: KinematicState, rows: Sequence[Rows], dt: float, hold: float) -> Rows:
+    """The rows of `rows` (the safety families') for the average rate over the longest hold, in
+    one block."""
     if not rows:
         return Rows.empty()
     g, lower, upper, h, labels = (np.concatenate(part) if k < 4 else part
                                   for k, part in enumerate(zip(*rows)))
     if not len(g):
         return Rows.empty()
-    return Rows(g @ held_rate_map(state), lower, upper, h, HeldLabels(ChainedLabels(labels)))
+    return Rows(g @ hold_average(state, dt, hold), lower, upper, h, HeldLabels(ChainedLabels(labels)))

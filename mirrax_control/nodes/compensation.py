@@ -15,6 +15,12 @@ from mirrax_control.nodes.inputs import Inputs
 KEEP = 20.0  # s of commands kept: more than input_timeout's range (at most 10 s)
 
 
+def hold_time(values: dict[str, Any], dt: float) -> float:
+    """How long past its period dt a command may be held (the Controller's `hold`): until the
+    robot's command_timeout stops the wheels; 0 with hold_safe off (the paper's QP)."""
+    return max(values["command_timeout"] - dt, 0.0) if values["hold_safe"] else 0.0
+
+
 class Compensation:
     def __init__(self, model: RobotModel, inputs: Inputs, values: dict[str, Any]) -> None:
         """`values`: the node's parameters (latency_compensation, command_timeout, input_timeout),

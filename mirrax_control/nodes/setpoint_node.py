@@ -47,7 +47,7 @@ from mirrax_control.modes import (
     blocking_mode,
 )
 from mirrax_control.nodes import diagnostics, markers, ros_params, world_markers
-from mirrax_control.nodes.compensation import Compensation
+from mirrax_control.nodes.compensation import Compensation, hold_time
 from mirrax_control.nodes.conversions import (
     InvalidField,
     Throttle,
@@ -84,7 +84,7 @@ class SetpointNode(Node):
         self.model, self.params, static, self._ports = validate(self._values)
         self.margins = Margins(self.model, UncertaintyParams.from_params(self._values),
                                lambda params: Controller(self.model, params, ports=self._ports,
-                                                         held=self._values["hold_safe"]))
+                                                         hold=hold_time(self._values, params.dt)))
         self.controller = self.margins.build(self.margins.apply(self.params))
         self._frame = self._values["world_frame"]
         self._names = list(self._values["joint_names"])
