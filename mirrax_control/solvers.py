@@ -33,6 +33,10 @@ SETTINGS = {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": Tru
 RETRY_SETTINGS = {**SETTINGS, "adaptive_rho": False, "max_iter": 20000, "warm_starting": False,
                   "time_limit": 0.02}
 DAQP_ITER_LIMIT = 1000  # contact QPs need at most ~25; a bound on the time, not a tolerance
+# DAQP accepts a row violated by its primal tolerance (default 1e-6). The balance rows held over
+# the period (constraints/balance_period.py) are four nearly parallel rows, so a 1e-6 slack in
+# them moved a leg rate by 5e-4 rad/s (u 2.5e-3 off OSQP's exact answer): 1e-9 keeps it exact.
+DAQP_PRIMAL_TOL = 1e-9
 DAQP_OPTIMAL = (1, 2)    # exitflags of an optimum (2: soft constraints, unused here)
 DAQP_AT_LIMIT = -4       # exitflag at the iteration limit
 BACKENDS = ("daqp", "osqp")
@@ -124,7 +128,8 @@ def solve_daqp(p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray, u
     up = np.clip(upper, -INF, INF)
     x, _, exitflag, info = daqp.solve(np.array(p, order="C"), np.array(q),  # copies: DAQP writes
                                       np.ascontiguousarray(g), up, lo,
-                                      np.zeros(len(lo), dtype=np.int32), iter_limit=DAQP_ITER_LIMIT)
+                                      np.zeros(len(lo), dtype=np.int32), iter_limit=DAQP_ITER_LIMIT,
+                                      primal_tol=DAQP_PRIMAL_TOL)
     return (np.asarray(x), int(exitflag), int(info.get("iterations", 0)),
             float(info.get("solve_time", 0.0)), np.asarray(info.get("lam", np.zeros(len(lo)))))
 
