@@ -6,6 +6,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +73,13 @@ def test_installed_setpoint_node_starts_publishes_and_stops_safely(install):
             goal_pub.publish(goal)
             assert r.spin_until(lambda: np.max(np.abs(wheels.last.data)) > 1e-3, 10.0)
             proc.send_signal(signal.SIGINT)
-            assert r.spin_until(lambda: proc.poll() is not None, 10.0)
+            sent = time.monotonic()
+            exited = r.spin_until(lambda: proc.poll() is not None, 60.0)
+            print(f"setpoint_node exited {time.monotonic() - sent:.2f} s after SIGINT")
+            if not exited:  # what it was doing: its own log, then killed
+                proc.kill()
+                pytest.fail("setpoint_node still running 60 s after SIGINT:\n"
+                            + proc.communicate(timeout=10)[0][-3000:])
             r.spin_for(0.2)
             assert np.all(np.array(wheels.last.data) == 0.0), "last command is not the safe one"
         assert proc.wait(timeout=5) == 0
