@@ -47,7 +47,10 @@ def test_installed_setpoint_node_starts_publishes_and_stops_safely(install):
     site = install / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     # the environment `source install/setup.bash` gives, without the source tree
     env = {**os.environ, "ROS_DOMAIN_ID": "34", "AMENT_PREFIX_PATH": str(install), "PYTHONPATH": str(site)}
-    proc = subprocess.Popen([str(script), "--ros-args", "--params-file", str(params)], env=env,
+    # started with SIGINT ignored, as a background job of a script starts it (sh: trap '' INT;
+    # exec keeps the ignore): the node must stop on SIGINT whatever disposition it inherits
+    proc = subprocess.Popen(["sh", "-c", "trap '' INT; exec \"$0\" \"$@\"", str(script),
+                             "--ros-args", "--params-file", str(params)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         with ros(34) as r:

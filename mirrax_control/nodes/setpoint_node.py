@@ -384,8 +384,10 @@ def _interrupt(signum: int, frame: Any) -> None:
 
 def main(args: list[str] | None = None) -> int:
     # Own SIGINT/SIGTERM handling: rclpy's would shut the context down before the last command.
+    # Both set here: a process started in the background of a script inherits SIGINT ignored.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupt)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
     try:
         node = SetpointNode()
     except ConfigError as exc:
