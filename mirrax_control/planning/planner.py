@@ -141,8 +141,3 @@ class Planner:
         waypoints[-1] = path[-1]
         return Plan(PlanStatus.PLANNED, waypoints, time.perf_counter() - t0, precise=np.concatenate(flags))
 
-
-def path_length(check: ValidityChecker, start: np.ndarray, waypoints: np.ndarray) -> float:
-    """Sum of B (robot-point motion bound) along start -> waypoints (m)."""
-    points = np.vstack([start, waypoints])
-    return math.fsum(check.bound(points[i], points[i + 1]) for i in range(len(points) - 1))
