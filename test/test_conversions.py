@@ -28,15 +28,18 @@ from mirrax_control.nodes.conversions import (
 S = math.sqrt(0.5)
 
 
-@pytest.mark.parametrize("data, length, message", [
-    ([1.0, 2.0, 3.0], 4, "data has 3 values, expected 4"),
-    ([1.0, 2.0, 3.0, 4.0, 5.0], 4, "data has 5 values, expected 4"),
-    ([1.0, math.nan], 2, "data[1] is nan"),
-    ([-math.inf, 0.0], 2, "data[0] is -inf"),
+@pytest.mark.parametrize("data, length, names, message", [
+    ([1.0, 2.0, 3.0], 4, "", "field data has 3 values, expected 4"),
+    ([1.0, 2.0, 3.0, 4.0, 5.0], 4, "", "field data has 5 values, expected 4"),
+    ([1.0, 2.0, 3.0], 4, "omega1..omega4 in rad/s",
+     "field data has 3 values, expected 4 (omega1..omega4 in rad/s)"),
+    ([1.0, math.nan], 2, "", "field data[1] = nan is not finite"),
+    ([-math.inf, 0.0], 2, "phi1, phi2 in rad", "field data[0] = -inf is not finite"),
 ])
-def test_a_bad_command_is_refused_naming_the_field(data, length, message):
+def test_a_bad_command_is_refused_naming_the_field(data, length, names, message):
+    """The one command check of driver_node, mock_driver_node and replay (driver_commands)."""
     with pytest.raises(InvalidField) as exc:
-        float_array(Float64MultiArray(data=data), length)
+        float_array(Float64MultiArray(data=data), length, names)
     assert str(exc.value) == message
 
 

@@ -161,8 +161,8 @@ def test_slip_noise_latency_and_pose():
 def taken_commands(mock):
     """The wheel commands the mock takes from its subscription (wraps its _command)."""
     taken, read = [], mock._command
-    mock._command = lambda msg, length, topic: (taken.append(list(msg.data)) if length == 4 else None,
-                                                read(msg, length, topic))[1]
+    mock._command = lambda msg, length, *rest: (taken.append(list(msg.data)) if length == 4 else None,
+                                                read(msg, length, *rest))[1]
     return taken
 
 

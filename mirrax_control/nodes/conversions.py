@@ -11,6 +11,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker
 
+from mirrax_control.nodes.driver_commands import command_problem
+
 
 class InvalidField(ValueError):
     """A message field is non-finite or malformed; str() names the field."""
@@ -97,10 +99,12 @@ def joint_positions(msg: JointState, names: Sequence[str]) -> tuple[np.ndarray, 
     return values, missing
 
 
-def float_array(msg: Float64MultiArray, length: int) -> np.ndarray:
-    if len(msg.data) != length:
-        raise InvalidField(f"data has {len(msg.data)} values, expected {length}")
-    return np.array([_finite(f"data[{i}]", v) for i, v in enumerate(msg.data)])
+def float_array(msg: Float64MultiArray, length: int, names: str = "") -> np.ndarray:
+    """The `length` finite values of a command (`names`: their meaning, for the error)."""
+    problem = command_problem(msg.data, length, names)
+    if problem:
+        raise InvalidField(problem)
+    return np.array(msg.data, dtype=float)
 
 
 def float_array_msg(values: Sequence[float] | np.ndarray) -> Float64MultiArray:

@@ -1,6 +1,7 @@
-"""driver_node's commands (ROS-free): the check a command passes before it reaches the servos,
-the leg clamp, and what is written when commands stop arriving: the safe command, wheels zero
-and legs held where they were measured when their command went stale."""
+"""driver_node's commands (ROS-free): the check a command passes before it reaches the servos
+(the mock's and the replay's too, through conversions.float_array), the leg clamp, and what is
+written when commands stop arriving: the safe command, wheels zero and legs held where they
+were measured when their command went stale."""
 from __future__ import annotations
 
 import math
@@ -8,12 +9,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
+WHEEL_VALUES = "omega1..omega4 in rad/s"  # the meaning of a wheel command's data
+LEG_VALUES = "phi1, phi2 in rad"
 
-def command_problem(data: Sequence[float], length: int, names: str) -> str:
+
+def command_problem(data: Sequence[float], length: int, names: str = "") -> str:
     """What makes `data` unusable as a command of `length` values (`names`: their meaning),
     naming the field and the value; '' when it is usable."""
     if len(data) != length:
-        return f"field data has {len(data)} values, expected {length} ({names})"
+        return f"field data has {len(data)} values, expected {length}" + (f" ({names})" if names else "")
     bad = [(i, v) for i, v in enumerate(data) if not math.isfinite(v)]
     return f"field data[{bad[0][0]}] = {bad[0][1]} is not finite" if bad else ""
 

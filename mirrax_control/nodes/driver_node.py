@@ -42,7 +42,8 @@ from mirrax_control.dynamixel.chain import (
 )
 from mirrax_control.dynamixel.units import JointScale
 from mirrax_control.model import load_model
-from mirrax_control.nodes.driver_commands import Commands, command_problem
+from mirrax_control.nodes.conversions import InvalidField, float_array
+from mirrax_control.nodes.driver_commands import LEG_VALUES, WHEEL_VALUES, Commands
 from mirrax_control.nodes.driver_lifecycle import DriverLifecycle
 from mirrax_control.nodes.qos import COMMANDS, RELIABLE, published_at
 from mirrax_control.odometry import WheelOdometry, encoder_rates
@@ -216,23 +217,23 @@ class DriverNode(DriverLifecycle):
 
     # --- commands --------------------------------------------------------------------------
     def _checked(self, msg: Float64MultiArray, topic: str, names: str, length: int) -> np.ndarray | None:
-        problem = command_problem(msg.data, length, names)
-        if problem:
+        try:
+            return float_array(msg, length, names)
+        except InvalidField as problem:
             self._rejected += 1
             now = time.monotonic()
             if now - self._reject_logged.get(topic, -math.inf) >= 1.0:  # throttled per topic
                 self._reject_logged[topic] = now
                 self.get_logger().error(f"{topic}: {problem}; command rejected")
             return None
-        return np.array(msg.data, dtype=float)
 
     def _on_wheel_command(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
-        values = self._checked(msg, WHEEL_TOPIC, "omega1..omega4 in rad/s", 4)
+        values = self._checked(msg, WHEEL_TOPIC, WHEEL_VALUES, 4)
         if values is not None:  # aged since it was published (command_timeout)
             self.commands.take_wheels(values, published_at(self, info))
 
     def _on_leg_command(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
-        values = self._checked(msg, LEG_TOPIC, "phi1, phi2 in rad", 2)
+        values = self._checked(msg, LEG_TOPIC, LEG_VALUES, 2)
         if values is not None and self.commands.take_legs(values, published_at(self, info)):
             cfg = self.chain.cfg
             self.get_logger().warning(f"{LEG_TOPIC}: {values.tolist()} clamped to the limits "

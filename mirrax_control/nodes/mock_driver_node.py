@@ -48,6 +48,7 @@ from mirrax_control.nodes.conversions import (
     float_array_msg,
     quaternion_from_yaw,
 )
+from mirrax_control.nodes.driver_commands import LEG_VALUES, WHEEL_VALUES
 from mirrax_control.nodes.qos import COMMANDS, RELIABLE, published_at
 from mirrax_control.nodes.ros_params import Spec
 from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC
@@ -120,22 +121,22 @@ class MockDriverNode(Node):
     def _apply_parameters(self, changed: list[Parameter]) -> None:
         self._values.update({p.name: ros_params.plain(p.value) for p in changed})
 
-    def _command(self, msg: Float64MultiArray, length: int, topic: str) -> np.ndarray | None:
+    def _command(self, msg: Float64MultiArray, length: int, topic: str, names: str) -> np.ndarray | None:
         try:
-            return float_array(msg, length)
+            return float_array(msg, length, names)
         except InvalidField as exc:
             if self._throttle.ready(topic):
                 self.get_logger().error(f"{topic}: dropped a command: {exc}")
             return None
 
     def _on_wheels(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
-        cmd = self._command(msg, 4, WHEEL_TOPIC)
+        cmd = self._command(msg, 4, WHEEL_TOPIC, WHEEL_VALUES)
         if cmd is not None:
             self._advance(time.monotonic())  # the previous command up to now
             self._wheel_cmd, self._wheel_time = cmd, published_at(self, info)
 
     def _on_legs(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
-        cmd = self._command(msg, 2, LEG_TOPIC)
+        cmd = self._command(msg, 2, LEG_TOPIC, LEG_VALUES)
         if cmd is not None:
             self._advance(time.monotonic())
             self._leg_cmd, self._leg_time = cmd, published_at(self, info)
