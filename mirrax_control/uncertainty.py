@@ -320,7 +320,11 @@ def balance_constants(model: RobotModel) -> tuple[float, float]:
 def balance_margin(model: RobotModel, params: ControllerParams, unc: UncertaintyParams,
                    rates: Rates) -> float:
     """m_b (m), added to d_b of Eq. (19). The legs end each cycle where they were commanded (a
-    position from the measured angle), so only the period's motion bends away from the row."""
+    position from the measured angle), so only the period's motion bends away from the row.
+    With rate limits on, the balance rows over the period (constraints/balance_period.py) bound
+    that bend as well, so the C term is then conservative (0.45 mm at u_lim 0.8 rad/s), not
+    needed; it is kept as the only bound with rate limits off and as what README's measured
+    --ros-noise table ran with. The noise term has no row behind it."""
     if not unc.enable:
         return 0.0
     grad, curvature = balance_constants(model)
