@@ -1,28 +1,30 @@
 """Controller.step (Eq. 3-20): the reduced QP on v = q_dot against the paper's 6-variable QP,
-the constraints' effect on the command, culling, rate limits, failures, input checks, wrapping."""
+rate and joint limits, optimality, failures, input checks, wrapping and the status. The collision
+rows' effect on the command and culling: test_constraints.py (random cases: controller_cases.py)."""
 from __future__ import annotations
-
-from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from controller_cases import (
+    BACKENDS,
+    all_h,
+    feasible_cases,
+    nearby_obstacles,
+    with_backend,
+)
 from core_helpers import (
     MODEL,
     PARAMS,
-    central_diff,
     circle_centres,
-    circle_radii,
     collision_rows,
     paper_qp,
     q_of,
     random_q,
     support_line_rows,
-    support_polygon_rows,
     wrap,
 )
 
 from mirrax_control import kinematics as kin
-from mirrax_control.constraints.collision import CircleCollision
 from mirrax_control.controller import (
     ACTIVE_TOL,
     FEASIBILITY_TOL,
@@ -33,58 +35,6 @@ from mirrax_control.controller import (
 )
 from mirrax_control.params import ControllerParams
 from mirrax_control.solvers import Solution
-
-try:
-    from mirrax_control.solvers import BACKENDS
-except ImportError:  # a single built-in solver
-    BACKENDS = (None,)
-
-
-def with_backend(params: ControllerParams, backend: str | None) -> ControllerParams:
-    if backend is None:
-        return params
-    if backend == "daqp":
-        pytest.importorskip("daqp")
-    return params.replace(backend=backend)
-
-
-def all_h(params: ControllerParams, q: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-    """h of every VFI row (hand-built, unculled); all <= 0 makes v = 0 feasible."""
-    h = [np.zeros(0)]
-    if params.enable_collision and len(obstacles):
-        h.append(collision_rows(params, q, obstacles)[2])
-    if params.enable_balance:
-        line = params.balance_model == "support_line"
-        h.append((support_line_rows if line else support_polygon_rows)(params, q)[2])
-    return np.concatenate(h)
-
-
-def nearby_obstacles(rng: np.random.Generator, q: np.ndarray, n: int, gap: tuple[float, float]) -> np.ndarray:
-    """n obstacles each a random gap outside a random robot circle."""
-    centres, radii = circle_centres(q), circle_radii()
-    out = []
-    for i in rng.integers(len(centres), size=n):
-        r_obs = rng.uniform(0.03, 0.15)
-        angle = rng.uniform(-np.pi, np.pi)
-        dist = radii[i] + r_obs + rng.uniform(*gap)
-        out.append([*(centres[i] + dist * np.array([np.cos(angle), np.sin(angle)])), r_obs])
-    return np.array(out).reshape(-1, 3)
-
-
-def feasible_cases(seed: int, n: int, params: ControllerParams = PARAMS
-                   ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """(q, goal, obstacles) with every h <= 0 at q (collision-free, balanced, in the limits)."""
-    rng = np.random.default_rng(seed)
-    found = 0
-    while found < n:
-        q = random_q(rng, margin=0.05)
-        obstacles = nearby_obstacles(rng, q, 3, (0.002, 0.08))
-        if np.any(all_h(params, q, obstacles) > 0):
-            continue
-        goal = q + rng.normal(scale=[1.0, 1.0, 1.0, 0.8, 0.8])
-        found += 1
-        yield q, goal, obstacles
-
 
 # --- the objective ------------------------------------------------------------------------------
 
@@ -205,90 +155,7 @@ def test_joint_limit_row_slows_the_leg_near_its_limit() -> None:
     assert q[3] > 3.1
 
 
-# --- collision --------------------------------------------------------------------------------
-
-def h_collision(q: np.ndarray, obstacle: np.ndarray) -> np.ndarray:
-    """h (Eq. 15) of every robot circle against one obstacle, from independent geometry."""
-    d = circle_radii() + obstacle[2] + PARAMS.collision_margin
-    return d**2 - np.sum((obstacle[:2] - circle_centres(q)) ** 2, axis=1)
-
-
-def test_collision_row_binds_and_obeys_the_vfi() -> None:
-    # Base circle at x_b = 0.2 (r 0.07), an obstacle of r 0.05 at x = 0.35: h = 0.12^2 - 0.15^2.
-    q = np.zeros(5)
-    goal = np.array([1.0, 0, 0, 0, 0])
-    obstacle = np.array([0.35, 0.0, 0.05])
-    free = Controller(MODEL, PARAMS).step(q, goal)
-    r = Controller(MODEL, PARAMS).step(q, goal, obstacle[None])
-    assert r.status.ok
-    assert any(label.startswith("collision:") for label in r.status.active)
-    h = h_collision(q, obstacle)
-    assert h.max() == pytest.approx(0.12**2 - 0.15**2)
-    dh = central_diff(lambda s: h_collision(q + s[0] * r.q_dot, obstacle), np.zeros(1))[:, 0]
-    eta = PARAMS.eta_collision
-    near = int(np.argmax(h))
-    assert near == 4                                      # the base circle at x_b = 0.2
-    assert np.all(dh <= -eta * h + 1e-7)                  # dh/dt <= -eta h for every circle
-    assert dh[near] == pytest.approx(-eta * h[near], abs=1e-6)  # at the bound for the near one
-    assert r.q_dot[0] < free.q_dot[0] - 0.05              # slower than without the obstacle
-    # The near circle moves at (v_x, v_y + 0.2 theta_dot): 2 * 0.15 * v_x <= 0.5 (0.15^2 - 0.12^2).
-    assert r.q_dot[0] == pytest.approx(eta * (0.15**2 - 0.12**2) / (2 * 0.15), abs=1e-6)
-
-
-def test_collision_is_avoided_in_closed_loop() -> None:
-    # Drive at a goal behind obstacles; no circle may enter one at any sample.
-    ctrl = Controller(MODEL, PARAMS)
-    obstacles = np.array([[0.6, 0.05, 0.1], [0.2, 0.55, 0.08]])
-    q, goal = np.zeros(5), np.array([1.5, 0.3, 0.3, 0.3, -0.3])
-    for _ in range(300):
-        q = q + PARAMS.dt * ctrl.step(q, goal, obstacles).q_dot
-        for obstacle in obstacles:
-            assert h_collision(q, obstacle).max() <= 1e-9
-    assert q[0] > 0.8  # and it got past them
-
-
-def culling_radius(s: np.ndarray, d: np.ndarray, eta: float) -> np.ndarray:
-    """Distance beyond which eta (dist^2 - d^2) > 2 dist s, the culling test of collision.py."""
-    return (s + np.sqrt(s**2 + eta**2 * d**2)) / eta
-
-
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_culling_never_changes_the_command(backend: str | None) -> None:
-    params = with_backend(PARAMS, backend)
-    # The same QP either way: equal to the accuracy of the solver (OSQP's ADMM, eps 1e-7,
-    # occasionally leaves a few 1e-6 in u; an active-set solver is exact).
-    tol = 1e-5 if backend in (None, "osqp") else 1e-6
-    rng = np.random.default_rng(41)
-    with_cull = Controller(MODEL, params)
-    without = Controller(MODEL, params.replace(cull_obstacles=False))
-    coll = CircleCollision(MODEL, params)
-    radii = circle_radii()
-    trials = compared = culled = 0
-    while trials < 60:
-        q = random_q(rng, margin=0.05)
-        state = kin.evaluate(MODEL, q)
-        speed = coll.circle_speed_bound(state)
-        obstacles = [*nearby_obstacles(rng, q, 2, (0.005, 0.05))]
-        for i in rng.integers(len(radii), size=6):  # just outside / inside one circle's radius
-            r_obs = rng.uniform(0.03, 0.15)
-            reach = culling_radius(speed[i], radii[i] + r_obs, params.eta_collision)
-            angle = rng.uniform(-np.pi, np.pi)
-            dist = reach * (1 + rng.choice([-1, 1]) * rng.uniform(1e-4, 5e-3))
-            obstacles.append([*(state.circles[i] + dist * np.array([np.cos(angle), np.sin(angle)])), r_obs])
-        obstacles += [*np.column_stack([rng.uniform(-3, 3, (4, 2)), rng.uniform(0.05, 0.3, 4)])]
-        obstacles = np.array(obstacles)
-        if np.any(all_h(params, q, obstacles) > 0):
-            continue
-        trials += 1
-        goal = q + rng.normal(scale=[1.0, 1.0, 1.0, 0.8, 0.8])
-        a, b = with_cull.step(q, goal, obstacles), without.step(q, goal, obstacles)
-        culled += len(b.status.labels) - len(a.status.labels)
-        if a.status.ok and b.status.ok:  # else a solver failure, tested below
-            np.testing.assert_allclose(a.u, b.u, atol=tol)
-            compared += 1
-    assert compared >= 30  # solver failures: test_feasible_problems_are_solved_to_the_optimum
-    assert culled > 60 * 10  # culling did remove rows
-
+# --- optimality -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_feasible_problems_are_solved_to_the_optimum(backend: str | None) -> None:
