@@ -5,8 +5,8 @@ import math
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from ros_helpers import ros
+from setpoint_helpers import FakeRobot, diag_values, goal, make_node, moving
 from std_msgs.msg import Float64MultiArray
-from test_setpoint_node import FakeRobot, diag_values, goal, make_node, moving
 
 from mirrax_control.modes import Mode
 from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC

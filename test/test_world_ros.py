@@ -21,9 +21,9 @@ from rclpy.qos import (
 )
 from ros_helpers import ros
 from sensor_msgs.msg import LaserScan
+from setpoint_helpers import FakeRobot, make_node
 from std_msgs.msg import Float64MultiArray
 from test_closed_loop import start, within
-from test_setpoint_node import FakeRobot, make_node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mirrax_control.kinematics import circle_positions
