@@ -237,6 +237,19 @@ def test_bad_scan_named(args, message):
         check_scan(*args)
 
 
+@pytest.mark.parametrize("angle_min, increment, message", [
+    (math.nan, 0.1, "angle_min is nan"),
+    (-math.inf, 0.1, "angle_min is -inf"),
+    (0.0, 1e308, r"angle_increment is 1e\+308: beam 3 is at inf rad"),  # 3e308 overflows
+])
+def test_a_scan_whose_beam_angles_are_not_finite_is_refused(angle_min, increment, message):
+    # else its points are NaN and reach the controller as obstacles, which refuses them (raises)
+    with pytest.raises(ValueError, match=message):
+        scan_points(MODEL, np.zeros(5), [1.0] * 4, angle_min, increment, 0.05, 10.0, SETTINGS)
+    out = scan_points(MODEL, np.zeros(5), [1.0] * 4, 0.0, 1e307, 0.05, 10.0, SETTINGS)  # finite
+    assert np.all(np.isfinite(out.circles))
+
+
 def test_pose_history_nearest():
     history = PoseHistory(size=3)
     for t in (1.0, 1.1, 1.2, 1.3):

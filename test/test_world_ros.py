@@ -21,7 +21,7 @@ from rclpy.qos import (
 )
 from ros_helpers import ros
 from sensor_msgs.msg import LaserScan
-from setpoint_helpers import FakeRobot, make_node
+from setpoint_helpers import FakeRobot, goal, make_node
 from std_msgs.msg import Float64MultiArray
 from test_closed_loop import start, within
 from visualization_msgs.msg import Marker, MarkerArray
@@ -141,6 +141,17 @@ def test_bad_scans_and_maps_are_dropped_and_reported_and_markers_show_every_sour
         assert r.spin_until(lambda: world_status(diags)[1].get("scans_rejected") == "1", 5.0)
         status, _ = world_status(diags)
         assert status.level == DiagnosticStatus.WARN and "angle_increment is -0.1" in status.message
+        # a NaN angle_min: dropped and named, not NaN obstacles that make the controller's step
+        # raise (a goal where the robot is, so that the step runs in every cycle)
+        goal(r, x=0.0)
+        assert r.spin_until(lambda: node.mode is Mode.REACHED, 5.0), node.mode
+        bad_angle = scan(node, [3.0] * 4)
+        bad_angle.angle_min = math.nan
+        cycles = node.cycles
+        scans.publish(bad_angle)
+        assert r.spin_until(lambda: world_status(diags)[1].get("scans_rejected") == "2"
+                            and node.cycles >= cycles + 3, 5.0)
+        assert "angle_min is nan" in world_status(diags)[0].message
         # a map whose data does not fit its size, and one of resolution 0: dropped, named
         good = grid(True)
         bad_size, bad_resolution = grid(True), grid(True)

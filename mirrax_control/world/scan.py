@@ -52,6 +52,17 @@ def check_scan(angle_increment: float, range_min: float, range_max: float) -> No
                          "0 <= range_min < range_max")
 
 
+def check_angles(angle_min: float, angle_increment: float, beams: int) -> None:
+    """ValueError naming the field when a beam's angle is not finite (NaN points would reach
+    the controller as obstacles)."""
+    if not math.isfinite(angle_min):
+        raise ValueError(f"angle_min is {angle_min}, expected a finite value")
+    last = angle_min + angle_increment * max(beams - 1, 0)
+    if not math.isfinite(last):
+        raise ValueError(f"angle_increment is {angle_increment}: beam {beams - 1} is at {last} rad, "
+                         "expected a finite angle")
+
+
 def voxel_filter(points: np.ndarray, voxel: float) -> np.ndarray:
     """One point per square cell of side voxel (the first in order), (k, 2)."""
     if voxel <= 0.0 or len(points) < 2:
@@ -64,9 +75,11 @@ def voxel_filter(points: np.ndarray, voxel: float) -> np.ndarray:
 def scan_points(model: RobotModel, q: np.ndarray, ranges: np.ndarray, angle_min: float,
                 angle_increment: float, range_min: float, range_max: float,
                 settings: ScanSettings) -> ScanPoints:
-    """The obstacles of one scan taken at configuration q (ValueError from check_scan)."""
+    """The obstacles of one scan taken at configuration q (ValueError from check_scan and
+    check_angles)."""
     check_scan(angle_increment, range_min, range_max)
     ranges = np.asarray(ranges, dtype=float)
+    check_angles(angle_min, angle_increment, len(ranges))
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(ranges) & (ranges >= range_min) & (ranges <= range_max)
     beams = np.flatnonzero(valid)
