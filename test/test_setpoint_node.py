@@ -133,7 +133,8 @@ def test_nan_pose_dropped_and_commands_finite_within_rate_limits():
             "/odom" in m and "pose.pose.position.x is nan" in m for m in reports), 2.0)
         robot.nan_x = False
         assert r.spin_until(lambda: node.mode is Mode.TRACKING, 2.0)
-        r.spin_for(0.5)
+        n = len(wheels.messages)
+        assert r.spin_until(lambda: len(wheels.messages) >= n + 10, 5.0)  # ten more commands
         u_lim, dt = node.params.u_lim, node.params.dt
         w = np.array([m.data for m in wheels.messages])
         p = np.array([m.data for m in legs.messages])

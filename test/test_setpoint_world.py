@@ -18,6 +18,7 @@ from setpoint_helpers import (
     LATCHED,
     ROOT,
     FakeRobot,
+    diag_values,
     goal,
     make_node,
 )
@@ -121,11 +122,13 @@ def test_static_obstacles_file_and_markers_topic(tmp_path):
         diags = r.listen(DiagnosticArray, "/diagnostics")
         goal(r)
         assert r.spin_until(lambda: shown.last is not None and node.mode is Mode.TRACKING, 5.0)
-        r.spin_until(lambda: False, 0.3)
-        namespaces = {m.ns for m in shown.last.markers}
-        assert {"circles", "com", "support", "obstacles/file", "goal"} <= namespaces
+        shows = {"circles", "com", "support", "obstacles/file", "goal"}
+        # markers of a cycle with the goal, and the status of a tracking cycle (a busy machine
+        # may leave the last one stale)
+        assert r.spin_until(lambda: shown.last is not None and shows <= {m.ns for m in shown.last.markers}
+                            and diags.last is not None and "solve_time_ms" in diag_values(diags.last), 5.0)
         assert shown.last.markers[0].action == Marker.DELETEALL
-        values = {kv.key: kv.value for kv in diags.last.status[0].values}
+        values = diag_values(diags.last)
         assert values["obstacles"] == "1"
         assert float(values["min_clearance"]) == pytest.approx(0.6 - 0.07 - 0.2, abs=1e-3)
         for key in ("h_balance", "solve_time_ms", "active", "latency_p50_ms", "latency_p99_ms",
