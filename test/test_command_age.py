@@ -21,7 +21,7 @@ def test_a_stamped_command_is_as_old_as_its_stamp(age):
 @pytest.mark.parametrize("age, stale", [(0.05, False), (0.19, False), (0.5, True), (1.01, True),
                                         (3.0, True)])
 def test_the_driver_stops_the_wheels_for_a_command_older_than_its_timeout(age, stale):
-    commands = Commands([-1.0, -1.0], [1.0, 1.0])
+    commands = Commands(2.0, [-1.0, -1.0], [1.0, 1.0])
     when, _ = publish_time(NOW, CLOCK, CLOCK - round(age * 1e9))
     commands.take_wheels(np.full(4, 2.0), when)
     wheels, _, _ = commands.goals(NOW, TIMEOUT, np.zeros(2))

@@ -207,6 +207,20 @@ def test_out_of_limit_leg_commands_are_clamped(rig) -> None:
     assert "[5.0, -5.0] clamped to the limits" in driver.output()
 
 
+def test_out_of_limit_wheel_commands_are_clamped(rig) -> None:
+    emulator, driver, probe = rig
+
+    def goals() -> list[int]:
+        return [emulator.value(i, ct.GOAL_VELOCITY) for i in WHEEL_IDS]
+
+    # clamped to wheel_velocity_limit 1.6 rad/s before the conversion (1e308 x 2.5 is inf, which
+    # no unit holds): 1.6 x 2.5 = 4 rad/s = 166.8 units, times the sign [1, -1, 1, -1]; the last,
+    # in the limit: -0.5 x 2.5 x -1 = 1.25 rad/s = 52.1 units
+    assert probe.drive([1e308, -1e308, 5.0, -0.5], None, lambda: goals() == [167, 167, 167, 52], 10.0), goals()
+    assert driver.proc.poll() is None, driver.output()[-2000:]
+    assert "clamped to wheel_velocity_limit 1.6 rad/s" in driver.output()
+
+
 def test_stale_commands_stop_wheels(rig) -> None:
     emulator, _, probe = rig
     assert probe.drive([1.0] * 4, None, lambda: emulator.value(1, ct.GOAL_VELOCITY) != 0, 10.0)

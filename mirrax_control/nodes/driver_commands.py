@@ -1,7 +1,7 @@
 """driver_node's commands (ROS-free): the check a command passes before it reaches the servos
-(the mock's and the replay's too, through conversions.float_array), the leg clamp, and what is
-written when commands stop arriving: the safe command, wheels zero and legs held where they
-were measured when their command went stale."""
+(the mock's and the replay's too, through conversions.float_array), the wheel and leg clamps,
+and what is written when commands stop arriving: the safe command, wheels zero and legs held
+where they were measured when their command went stale."""
 from __future__ import annotations
 
 import math
@@ -26,15 +26,20 @@ class Commands:
     """The latest wheel rates (rad/s) and leg angles (rad), with their arrival times (s, one
     clock, e.g. time.monotonic())."""
 
-    def __init__(self, leg_min: Sequence[float], leg_max: Sequence[float]) -> None:
+    def __init__(self, wheel_limit: float, leg_min: Sequence[float], leg_max: Sequence[float]) -> None:
+        self.wheel_limit = float(wheel_limit)
         self.leg_min, self.leg_max = np.asarray(leg_min, float), np.asarray(leg_max, float)
         self.wheels, self.wheel_time = np.zeros(4), -math.inf
         self.legs, self.leg_time = np.zeros(2), -math.inf
         self.hold: np.ndarray | None = None  # the legs' goal since their command went stale
         self.wheels_stale = True
 
-    def take_wheels(self, values: np.ndarray, now: float) -> None:
-        self.wheels, self.wheel_time = np.asarray(values, float), now
+    def take_wheels(self, values: np.ndarray, now: float) -> bool:
+        """Store the wheel rates clamped to +-wheel_limit; True when the clamp changed them. (A
+        finite rate the servo's units overflow, e.g. 1e308, must not reach the conversion.)"""
+        values = np.asarray(values, float)
+        self.wheels, self.wheel_time = np.clip(values, -self.wheel_limit, self.wheel_limit), now
+        return not np.array_equal(self.wheels, values)
 
     def take_legs(self, values: np.ndarray, now: float) -> bool:
         """Store the legs clamped to [leg_min, leg_max]; True when the clamp changed them."""

@@ -124,7 +124,8 @@ class DriverNode(DriverLifecycle):
         self._health_every = max(2, round(p["rate_hz"] / p["health_rate_hz"]))
         self._odom_dt_max = p["bus_watchdog_ms"] / 1000.0 + self.period
         self._torque_request: bool | None = None
-        self.commands = Commands(self.chain.cfg.leg_min, self.chain.cfg.leg_max)
+        cfg = self.chain.cfg
+        self.commands = Commands(cfg.wheel_velocity_limit, cfg.leg_min, cfg.leg_max)
         self._cycle_times: deque[float] = deque(maxlen=max(100, int(10 * p["rate_hz"])))
         self._cycles = self._overruns = self._rejected = self._reconnects = 0
         self._reject_logged: dict[str, float] = {}
@@ -229,8 +230,10 @@ class DriverNode(DriverLifecycle):
 
     def _on_wheel_command(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         values = self._checked(msg, WHEEL_TOPIC, WHEEL_VALUES, 4)
-        if values is not None:  # aged since it was published (command_timeout)
-            self.commands.take_wheels(values, published_at(self, info))
+        # aged since it was published (command_timeout)
+        if values is not None and self.commands.take_wheels(values, published_at(self, info)):
+            self.get_logger().warning(f"{WHEEL_TOPIC}: {values.tolist()} clamped to wheel_velocity_limit "
+                                      f"{self.commands.wheel_limit} rad/s", throttle_duration_sec=1.0)
 
     def _on_leg_command(self, msg: Float64MultiArray, info: dict[str, int]) -> None:
         values = self._checked(msg, LEG_TOPIC, LEG_VALUES, 2)
