@@ -1,6 +1,7 @@
 """planning/pursuit.py (the set-point moved along the plan) and the planner's widened candidate
 band, against hand-derived references: the rate limit of a straight drive, the distance of the
 robot from a corner path, Eq. (19) for every wheel."""
+import itertools
 import math
 
 import numpy as np
@@ -13,6 +14,7 @@ from mirrax_control.planning import CircleWorld, load_settings
 from mirrax_control.planning.navigator import Navigator, NavState
 from mirrax_control.planning.planner import Plan, Planner, PlanStatus
 from mirrax_control.planning.pursuit import Pursuit
+from mirrax_control.planning.repair import Repair
 from mirrax_control.solvers import quiet_solver
 
 MODEL, PARAMS, SETTINGS = load_model(), load_params(), load_settings()
@@ -117,3 +119,56 @@ def test_planned_states_keep_every_wheel_near_the_band_edge_at_h_le_0():
             assert not wheels_in_band_with_h_above_zero(q, 0.002), q
             edge += wheels_in_band_with_h_above_zero(q, 0.012)
     assert accepted >= 200 and edge >= 5  # states near the band's edge were among them
+
+
+# The stall of pocket-0 in the 40-task bench (README Planner), its base moved to the origin (the
+# balance rows depend on the legs alone): a straight leg motion that leaves wheel 4 inside the
+# controller's band while its h of Eq. (19) grows through 0. The planner's motion check passed it.
+STALL_START = np.array([0.0, 0.0, 0.0, 0.81, -1.501])
+STALL_GOAL = np.array([0.0, 0.0, 0.0, 0.87151, -1.41863])
+
+
+def drive(plan: Plan, start: np.ndarray, seconds: float) -> tuple[np.ndarray, float]:
+    """The controller (no obstacles) tracking `plan` from start for `seconds`: the last q and
+    the largest h_b of the configured balance model at any sample."""
+    navigator = Navigator(SETTINGS, Pursuit(MODEL, PARAMS, SETTINGS))
+    navigator.set_goal(plan.waypoints[-1], 0.0)
+    navigator.accept(navigator.request(start), plan, 0.0)
+    controller, q, worst = Controller(MODEL, PARAMS), start.copy(), -math.inf
+    with quiet_solver():
+        for k in range(round(seconds / PARAMS.dt)):
+            step = controller.step(q, navigator.setpoint(q, k * PARAMS.dt))
+            worst = max(worst, step.status.h_max("balance"))
+            q = q + PARAMS.dt * step.q_dot
+    return q, worst
+
+
+def states(start: np.ndarray, waypoints: np.ndarray, step: float = 0.001) -> np.ndarray:
+    """The plan's straight segments every `step` rad of either leg (x, y, yaw fixed here)."""
+    points = np.vstack([start, waypoints])
+    parts = [a + np.linspace(0.0, 1.0, max(2, math.ceil(np.abs(b - a)[3:].max() / step) + 1))[:, None] * (b - a)
+             for a, b in itertools.pairwise(points)]
+    return np.concatenate(parts)
+
+
+def test_a_segment_through_a_candidate_row_is_detoured_and_then_driven():
+    straight = Plan(PlanStatus.PLANNED, STALL_GOAL[None], 0.0)
+    # by hand (Eq. 19): the straight segment has states with wheel 4 in the controller's band at h > 0
+    assert any(wheels_in_band_with_h_above_zero(q, 0.0) for q in states(STALL_START, straight.waypoints))
+    q, _ = drive(straight, STALL_START, 10.0)
+    assert np.abs(q - STALL_GOAL).max() > 0.03  # and the controller stops short of its end
+    planner = Planner(MODEL, PARAMS, SETTINGS)
+    repaired = Repair(planner.checker(CircleWorld(np.zeros((0, 3))))).plan(STALL_START, straight)
+    assert np.array_equal(repaired.waypoints[-1], STALL_GOAL) and repaired.precise[:-1].all()
+    assert not any(wheels_in_band_with_h_above_zero(q, 0.0) for q in states(STALL_START, repaired.waypoints))
+    q, worst = drive(repaired, STALL_START, 10.0)
+    assert np.abs(q - STALL_GOAL).max() <= 2e-3 and worst <= 0.0  # reached, balanced throughout
+
+
+def test_a_plan_without_a_broken_stretch_is_left_as_it_is():
+    # legs folding well clear of any band edge (both towards +y_b, h_b about -0.06 m)
+    plan = Plan(PlanStatus.PLANNED, np.array([[0.3, 0.1, 0.2, 0.6, -2.0], [0.6, 0.1, 0.2, 0.8, -2.1]]), 0.0)
+    check = Planner(MODEL, PARAMS, SETTINGS).checker(CircleWorld(np.zeros((0, 3))))
+    start = np.array([0.0, 0.0, 0.0, 0.5236, -2.2689])
+    assert not any(wheels_in_band_with_h_above_zero(q, 0.002) for q in states(start, plan.waypoints))
+    assert Repair(check).plan(start, plan) is plan

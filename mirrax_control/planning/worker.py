@@ -10,6 +10,7 @@ import numpy as np
 
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
+from mirrax_control.planning import repair
 from mirrax_control.planning.planner import Plan, Planner
 from mirrax_control.planning.settings import PlanningSettings
 from mirrax_control.planning.validity import world_of
@@ -30,7 +31,7 @@ def start(model: RobotModel, params: ControllerParams, settings: PlanningSetting
 
 def plan(start_q: np.ndarray, goal: np.ndarray, circles: np.ndarray, walls: np.ndarray) -> Plan:
     assert _planner is not None
-    return _planner.plan(start_q, goal, world_of(circles, walls))
+    return repair.plan(_planner, start_q, goal, world_of(circles, walls))
 
 
 def path_valid(path: np.ndarray, circles: np.ndarray, walls: np.ndarray) -> bool:

@@ -11,6 +11,7 @@ import numpy as np
 from mirrax_control import config as cfg
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
+from mirrax_control.planning import repair
 from mirrax_control.planning.navigator import Navigator, NavLog
 from mirrax_control.planning.planner import Planner
 from mirrax_control.planning.pursuit import Pursuit
@@ -51,7 +52,7 @@ class PlannedSchedule:
             nav.set_goal(target, t)
         request = nav.request(q)
         if request is not None:
-            nav.accept(request, self._planner.plan(request.start, request.goal, self._world), t)
+            nav.accept(request, repair.plan(self._planner, request.start, request.goal, self._world), t)
         setpoint = nav.setpoint(q, t)
         if setpoint is None:  # refused, or no goal yet: hold where the robot is
             return self._hold if self._schedule.index < 0 else q.copy()
