@@ -7,11 +7,10 @@ but the planning value jumps where a candidate wheel enters or leaves the suppor
 candidate inside the band has h > 0. Driving such a segment, the controller holds that h at 0
 (its row does not let it grow) with the set-point straight ahead along the row's gradient: the
 robot stops (v = 0 with the candidate's row active: README Planner, pocket-0). The segment's
-states every SPACING of B (at most `resolution`) are checked, and FINE times more densely between two of them whose
-candidate wheels differ (the band changed between them);
-each broken stretch is replaced by back-off -> detour -> resume, `precise` waypoints (the
-set-point stops at each until it is reached, navigator.py), the detour a leg offset from the
-stretch's middle for which both motions are whole by the same check and by the motion check.
+states every SPACING of B (at most `resolution`) are checked, and FINE more between two of them
+whose candidate wheels differ (the band changed between them); each broken stretch is replaced
+by back-off -> detour -> resume, `precise` waypoints (the set-point stops at each until it is
+reached, navigator.py), the detour a leg offset from the stretch's middle (_detour).
 """
 from __future__ import annotations
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from mirrax_control.constraints import Rows
 from mirrax_control.constraints.balance_line import SupportLine
+from mirrax_control.controller import wrap_angle
 from mirrax_control.kinematics import evaluate
 from mirrax_control.planning.planner import Plan, Planner
 from mirrax_control.planning.pursuit import SPACING
@@ -50,6 +50,12 @@ def plan(planner: Planner, start: np.ndarray, goal: np.ndarray, world: World) ->
     found = planner.plan(start, goal, world)
     repaired = Repair(planner.checker(world)).plan(start, found)
     return dataclasses.replace(repaired, plan_time=time.perf_counter() - t0)
+
+
+def _state(q: np.ndarray) -> np.ndarray:
+    q = q.copy()
+    q[2] = wrap_angle(float(q[2]))
+    return q
 
 
 def _candidate_h(rows: Rows) -> float:
@@ -131,7 +137,7 @@ class Repair:
         hi = 0.0
         for run in np.split(bad, np.flatnonzero(np.diff(bad) > 2 * back) + 1):
             lo, hi = max(0.0, float(run[0]) - back), min(1.0, float(run[-1]) + back)
-            start, end = a + lo * d, a + hi * d
+            start, end = _state(a + lo * d), _state(a + hi * d)
             detour = self._detour(start, end)
             if detour is None:
                 return [], False
@@ -151,7 +157,7 @@ class Repair:
         middle = a + 0.5 * self.check.delta(a, b)
         for r, k in itertools.product(RADII, range(DIRECTIONS)):
             angle = 2.0 * math.pi * k / DIRECTIONS
-            m = middle + np.array([0.0, 0.0, 0.0, r * math.cos(angle), r * math.sin(angle)])
+            m = _state(middle + np.array([0.0, 0.0, 0.0, r * math.cos(angle), r * math.sin(angle)]))
             if self.check.valid(m) and self.whole(a, m, MARGIN) and self.whole(m, b, MARGIN):
                 return m
         return None
