@@ -156,6 +156,22 @@ def test_index_near_returns_every_wall_within_the_radius():
     assert SegmentIndex(np.zeros((0, 5))).near(points, radii).shape == (0, 5)
 
 
+@pytest.mark.parametrize("half_length", [20.0, 1e4, 1e20])
+def test_a_wall_of_any_length_is_found_and_binds_as_the_same_wall_unindexed(half_length):
+    # A wall across x = 0.5, 0.05 thick: near the robot every length is the same wall. 20 m is
+    # binned; 1e4 m (40 000 bins) and 1e20 m (bin numbers past int64: lost from every query
+    # before) are kept apart and returned by every query.
+    wall = np.array([[0.5, -half_length, 0.5, half_length, 0.05]])
+    index = SegmentIndex(wall)
+    np.testing.assert_array_equal(index.near(np.zeros((1, 2)), np.array([1.0])), wall)
+    ctrl = Controller(MODEL, PARAMS)
+    q, goal = np.zeros(5), np.array([1.0, 0.0, 0.0, 0.0, 0.0])
+    indexed = ctrl.step(q, goal, None, index)
+    plain = ctrl.step(q, goal, None, np.array([[0.5, -20.0, 0.5, 20.0, 0.05]]))  # no index
+    assert indexed.status.ok and any(a.startswith("walls") for a in indexed.status.active)
+    np.testing.assert_allclose(indexed.u, plain.u, atol=1e-9)
+
+
 def line_of_circles(a: np.ndarray, b: np.ndarray, w: float, n: int) -> np.ndarray:
     t = np.linspace(0.0, 1.0, n)[:, None]
     return np.column_stack([a + (b - a) * t, np.full(n, w)])

@@ -3,13 +3,17 @@ box (the segment's bounding box grown by its half thickness w) overlaps it.
 
 near(points, radii) returns every wall within radii of some point (and some a little further: the
 bins are coarse), so a caller that then tests the exact distance sees all that matters and few
-that do not. Built once per change of the walls, queried every control step.
+that do not. Built once per change of the walls, queried every control step. A wall whose box
+touches more than LONG_BINS bins is not binned but returned by every query: binning it would
+take time and memory in its length (2 GB and 19 s for a marker wall 6000 km long, and bin
+numbers past int64 for one 1e20 m long, which then went missing from every query).
 """
 from __future__ import annotations
 
 import numpy as np
 
 BIN = 0.5  # bin side (m): a robot and its culling reach span a few bins
+LONG_BINS = 4096  # a wall box over this many bins (e.g. 32 x 128 m at BIN) is checked every query
 _SHIFT = np.int64(1 << 32)
 _EMPTY = np.zeros((0, 5))
 _EMPTY.setflags(write=False)
@@ -42,7 +46,12 @@ class SegmentIndex:
         w = self.walls[:, 4]
         lo = np.minimum(self.walls[:, 0:2], self.walls[:, 2:4]) - w[:, None]
         hi = np.maximum(self.walls[:, 0:2], self.walls[:, 2:4]) + w[:, None]
-        keys, wall = _box_keys(lo, hi, bin_size)
+        with np.errstate(over="ignore", invalid="ignore"):  # in floats: no int64 overflow
+            span = np.floor(hi / bin_size) - np.floor(lo / bin_size) + 1.0
+            binned = np.prod(span, axis=1) <= LONG_BINS
+        self._long = self.walls[~binned]
+        keys, wall = _box_keys(lo[binned], hi[binned], bin_size)
+        wall = np.flatnonzero(binned)[wall]
         order = np.argsort(keys, kind="stable")
         keys, self._ids = keys[order], wall[order]
         self._bins, self._starts = np.unique(keys, return_index=True)
@@ -58,11 +67,11 @@ class SegmentIndex:
             return _EMPTY
         if not np.isfinite(radii).all():
             return self.walls
-        keys = np.unique(_box_keys(points - radii[:, None], points + radii[:, None], self._bin)[0])
-        at = np.minimum(np.searchsorted(self._bins, keys), len(self._bins) - 1)
-        found = at[self._bins[at] == keys]
-        if not len(found):
-            return _EMPTY
-        starts = self._starts[found]
-        ids = self._ids[_ranges(starts, self._ends[found] - starts)]
-        return self.walls[np.unique(ids)]
+        found = _EMPTY
+        if len(self._bins):
+            keys = np.unique(_box_keys(points - radii[:, None], points + radii[:, None], self._bin)[0])
+            at = np.minimum(np.searchsorted(self._bins, keys), len(self._bins) - 1)
+            hit = at[self._bins[at] == keys]
+            starts = self._starts[hit]
+            found = self.walls[np.unique(self._ids[_ranges(starts, self._ends[hit] - starts)])]
+        return np.vstack([found, self._long]) if len(self._long) else found
