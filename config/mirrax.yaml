@@ -69,8 +69,10 @@
       leg_weight: 1.0                      # weight of the legs (R^2) against SE2 in OMPL's distance (measured: README)
       algorithm: rrtconnect                # rrtconnect | rrt | prm (chosen by measurement: README)
       time_limit: 5.0                      # s of search before no_plan (the direct set-point)
-      simplify_time: 0.3                   # s of path simplification
+      simplify_time: 0.3                   # s of path simplification (OMPL's of each path; then as long for the shortcuts)
       improve_time: 2.0                    # s after the first path: more searches, the fastest path kept (README)
+      checks_per_second: 0.0               # 0: the three limits above are wall time (a robot); > 0: validity checks / this (mirrax-bench: the same search at any load)
+      shortcuts: 400                       # tries to make the path faster to drive with a straight motion, within simplify_time (README)
       bounds_margin: 1.5                   # m: the x-y search box is start and goal widened by this
       waypoint_spacing: 0.25               # m: longest robot-point motion between two waypoints
       handover_xy: 0.1                     # m: a waypoint hands over within this (the paper's q_I), after no_plan

@@ -30,7 +30,7 @@ def test_travel_time_of_straight_motions_by_hand():
 def test_the_search_keeps_its_fastest_path():
     wall = np.array([[0.9, y, 0.1] for y in np.arange(-0.6, 0.61, 0.15)])
     start, goal = np.zeros(5), np.array([1.8, 0.0, 0.0, 0.3, -0.3])
-    settings = SETTINGS.replace(improve_time=1.0)
+    settings = SETTINGS.replace(improve_time=1.0, checks_per_second=2500.0)  # 2500 checks: any load
     check = Planner(MODEL, PARAMS, settings).checker(CircleWorld(wall))
     check.anchors = [start, goal]
     seen = []

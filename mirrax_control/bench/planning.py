@@ -4,9 +4,14 @@ and the same tasks run with the planner and with the local controller alone, sid
 Per task: reached within the task's duration (summary's reached rule), constraint violations
 (samples with h_b > 0, clearance < 0 or a leg outside its limits), failed steps (the safe
 command), plan time. Planning time over the set: median, p99, max, and success.
+
+The planner's limits run on validity checks, not on the wall clock (CHECKS_PER_SECOND, unless the
+settings give a rate of their own): the task set, the plans and the runs are the same on a loaded
+machine as on an idle one, and the wall time printed is what that search took here.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Any
@@ -23,6 +28,7 @@ from mirrax_control.sim.summary import summarize
 from mirrax_control.solvers import quiet_solver
 
 VIOLATION = 1e-9  # m or rad beyond a hard constraint that counts as a violation
+CHECKS_PER_SECOND = 2500.0  # validity checks per CPU second of one core of this machine (README)
 
 
 def violations(result: SimResult) -> int:
@@ -56,6 +62,8 @@ def benchmark(model: RobotModel, params: ControllerParams, settings: PlanningSet
               seed: int, simulate_runs: bool = True, report=print) -> dict[str, Any]:
     """The JSON-ready planning benchmark: the task set, planning times, and (simulate_runs) the
     closed-loop runs with and without the planner."""
+    if settings.checks_per_second == 0.0:
+        settings = settings.replace(checks_per_second=CHECKS_PER_SECOND)
     t0 = time.perf_counter()
     found = feasible_tasks(tasks, seed, model, params, settings)
     report(f"planning: {len(found)} feasible tasks in {time.perf_counter() - t0:.1f} s "
@@ -70,7 +78,8 @@ def benchmark(model: RobotModel, params: ControllerParams, settings: PlanningSet
                             CircleWorld(task.scenario.obstacles))
         times.append(plan.plan_time)
         ok += plan.ok
-    out: dict[str, Any] = {"tasks": len(found), "seed": seed, "plan_time": percentiles(times),
+    out: dict[str, Any] = {"tasks": len(found), "seed": seed, "settings": dataclasses.asdict(settings),
+                           "plan_time": percentiles(times),
                            "plan_success": ok / len(found) if found else math.nan, "runs": []}
     if not simulate_runs:
         return out

@@ -98,9 +98,13 @@ PLANNING_SPECS: dict[str, Spec] = {
                                      0.001, 100.0),
     "planning.algorithm": _planning("planner: OMPL planner", constraints="rrtconnect | rrt | prm"),
     "planning.time_limit": _planning("planner: search time before no_plan (s)", 0.01, 600.0),
-    "planning.simplify_time": _planning("planner: path simplification time (s)", 0.001, 60.0),
+    "planning.simplify_time": _planning("planner: path simplification time, then as long for the shortcuts (s)", 0.001, 60.0),
     "planning.improve_time": _planning("planner: after the first path, more searches for this long; "
                                        "the fastest path is kept (s)", 0.0, 600.0),
+    "planning.checks_per_second": _planning("planner: 0: the limits are wall time; > 0: validity "
+                                            "checks / this (load-independent, the benches)", 0.0, 1e9),
+    "planning.shortcuts": _planning("planner: tries to make the path faster to drive with a "
+                                    "straight motion", 0, 100000, integer=True),
     "planning.bounds_margin": _planning("planner: the x-y search box is start and goal widened by "
                                         "this (m)", 0.01, 100.0),
     "planning.waypoint_spacing": _planning("planner: longest robot-point motion between waypoints (m)",

@@ -4,6 +4,11 @@ The 2.x API: states come from the space (`space.allocState()`), a compound state
 (s[0] the SE2 part, s[1][0], s[1][1] the legs), the validity checker is a plain callable, the RNG
 seed is set once per process before the first sample. At interpreter exit the bindings print
 "nanobind: leaked ..." lines (noise of the bindings); `prepare` keeps them off the terminal.
+
+The search's limits (time_limit, simplify_time, improve_time) are seconds of a Clock: the wall
+clock (the node: a robot waits in real time), or, with `checks_per_second` > 0, the count of
+validity checks (states and motions) over that rate, so that the same seed gives the same search
+and the same path on a loaded machine as on an idle one (the benches).
 """
 from __future__ import annotations
 
@@ -21,6 +26,7 @@ from ompl import util as ou
 
 from mirrax_control.model import RobotModel
 from mirrax_control.planning.settings import PlanningSettings
+from mirrax_control.planning.shortcut import shortcut
 from mirrax_control.planning.validity import ValidityChecker
 
 _PLANNERS = {"rrtconnect": og.RRTConnect, "rrt": og.RRT, "prm": og.PRM}
@@ -78,27 +84,50 @@ def _space(model: RobotModel, settings: PlanningSettings, start: np.ndarray, goa
     return space
 
 
-class _Motions(ob.MotionValidator):
-    """OMPL's motion check by validity.py's batched one."""
+class Clock:
+    """Seconds of planning: wall time, or (rate > 0) validity checks / rate."""
 
-    def __init__(self, si: ob.SpaceInformation, check: ValidityChecker) -> None:
+    def __init__(self, rate: float) -> None:
+        self.rate, self.checks = rate, 0
+
+    def now(self) -> float:
+        return self.checks / self.rate if self.rate > 0.0 else time.perf_counter()
+
+    def until(self, deadline: float) -> ob.PlannerTerminationCondition:
+        return ob.PlannerTerminationCondition(lambda: self.now() >= deadline)
+
+
+class _Motions(ob.MotionValidator):
+    """OMPL's motion check by validity.py's batched one, counted on the clock."""
+
+    def __init__(self, si: ob.SpaceInformation, check: ValidityChecker, clock: Clock) -> None:
         super().__init__(si)
-        self._check = check
+        self._check, self._clock = check, clock
 
     def checkMotion(self, a: object, b: object) -> bool:
+        self._clock.checks += 1
         return self._check.motion_valid(to_q(a), to_q(b))
 
 
 def solve(model: RobotModel, settings: PlanningSettings, check: ValidityChecker,
-          start: np.ndarray, goal: np.ndarray, cost: Callable[[np.ndarray], float]) -> np.ndarray | None:
+          start: np.ndarray, goal: np.ndarray, cost: Callable[[np.ndarray], float],
+          rng: np.random.Generator | None = None) -> np.ndarray | None:
     """A simplified valid path start -> goal, (n, 5) including both; None within the time limit.
     After the first path, fresh searches run for improve_time, and the path of least `cost` is
-    kept: RRTConnect's first answer, even shortened, often takes the long way round."""
+    kept: RRTConnect's first answer, even shortened, often takes the long way round. Then (rng
+    given) settings.shortcuts tries at a faster path (shortcut.py), within simplify_time, each
+    try counted as a check. The limits are seconds of a Clock(settings.checks_per_second)."""
     space = _space(model, settings, start, goal)
     setup = og.SimpleSetup(space)
-    setup.setStateValidityChecker(lambda s: check.valid(to_q(s)))
+    clock = Clock(settings.checks_per_second)
+
+    def valid(state: object) -> bool:
+        clock.checks += 1
+        return check.valid(to_q(state))
+
+    setup.setStateValidityChecker(valid)
     si = setup.getSpaceInformation()
-    motions = _Motions(si, check)
+    motions = _Motions(si, check, clock)
     si.setMotionValidator(motions)
     a, b = space.allocState(), space.allocState()
     _set(a, start)
@@ -106,11 +135,11 @@ def solve(model: RobotModel, settings: PlanningSettings, check: ValidityChecker,
     setup.setStartAndGoalStates(a, b)
     setup.setPlanner(_PLANNERS[settings.algorithm](si))
     best, best_cost = None, math.inf
-    budget, until = settings.time_limit, math.inf
-    while budget > 0.0:
-        status = setup.solve(budget)
+    until, improving = clock.now() + settings.time_limit, False
+    while clock.now() < until:
+        status = setup.solve(clock.until(until))
         if setup.haveExactSolutionPath() and str(status) == "Exact solution":
-            setup.simplifySolution(settings.simplify_time)
+            setup.simplifySolution(clock.until(clock.now() + settings.simplify_time))
             path = setup.getSolutionPath()
             states = np.array([to_q(path.getState(i)) for i in range(path.getStateCount())])
             states[0], states[-1] = start, goal
@@ -119,7 +148,15 @@ def solve(model: RobotModel, settings: PlanningSettings, check: ValidityChecker,
                 best, best_cost = states, value
         if best is None:
             return None
-        until = min(until, time.perf_counter() + settings.improve_time)
-        budget = until - time.perf_counter()
+        if not improving:  # the first path: the searches go on for improve_time
+            until, improving = clock.now() + settings.improve_time, True
         setup.clear()
-    return best
+    if rng is None or best is None:
+        return best
+    end = clock.now() + settings.simplify_time
+
+    def more() -> bool:
+        clock.checks += 1
+        return clock.now() < end
+
+    return shortcut(best, check, cost, settings.shortcuts, rng, settings.waypoint_spacing, more)

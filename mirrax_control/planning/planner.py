@@ -4,7 +4,8 @@ State space SE2 x R^2: (x, y, yaw) of the base and (phi1, phi2) within the joint
 leg subspace weighs `leg_weight` against SE2 in OMPL's distance (how it trades folding for
 driving). The validity of states and of motions is validity.py's (OMPL's own discrete motion
 validator is replaced by the batched check). After the search, OMPL's path simplifier
-shortens the path, and it is cut into waypoints no more than `waypoint_spacing` of robot motion
+shortens the path, straight motions make it faster to drive (shortcut.py), and it is cut into
+waypoints no more than `waypoint_spacing` of robot motion
 apart: the set-points the VFI controller tracks.
 
 A start or goal straight in a port's tube is reached through the port's passage
@@ -58,6 +59,7 @@ class Planner:
                  ports: np.ndarray | None = None) -> None:
         self.model, self.params, self.settings, self.ports = model, params, settings, ports
         ompl_setup.prepare(settings.seed)
+        self._rng = np.random.default_rng(settings.seed)  # the shortcuts' pairs
 
     def checker(self, world: World) -> ValidityChecker:
         return ValidityChecker(self.model, self.params, self.settings, world, self.ports)
@@ -83,7 +85,7 @@ class Planner:
             return Plan(PlanStatus.NO_PLAN, np.zeros((0, 5)), time.perf_counter() - t0,
                         "no valid passage through the port")
         path = head[-1:] if check.motion_valid(head[-1], tail[0]) else ompl_setup.solve(
-            self.model, self.settings, check, head[-1], tail[0], self.travel_time)
+            self.model, self.settings, check, head[-1], tail[0], self.travel_time, self._rng)
         if path is None:
             return Plan(PlanStatus.NO_PLAN, np.zeros((0, 5)), time.perf_counter() - t0,
                         f"no plan found in {self.settings.time_limit:g} s")

@@ -10,7 +10,10 @@ from typing import Any
 
 from mirrax_control import config as cfg
 
-ALGORITHMS = ("rrtconnect", "rrt", "prm")  # others need a projection or a vector space
+# Others measured (README Planner): KPIECE needs a projection; BIT*, informed RRT* and AORRTC with
+# OMPL's path-length objective need its direct informed sampler, which takes RealVector, SE2 or
+# SE3 but not SE2 x R^2; with a travel-time objective in Python they run, no better in the budget.
+ALGORITHMS = ("rrtconnect", "rrt", "prm")
 
 
 @dataclass(frozen=True)
@@ -23,8 +26,10 @@ class PlanningSettings:
     leg_weight: float       # weight of the leg subspace R^2 against SE2 in the distance
     algorithm: str          # one of ALGORITHMS
     time_limit: float       # s of planning before no_plan
-    simplify_time: float    # s of path simplification
+    simplify_time: float    # s of path simplification (each path), then as long for the shortcuts
     improve_time: float     # s after the first path: more searches, the fastest path kept
+    checks_per_second: float  # 0: the limits above are wall time; > 0: validity checks / this
+    shortcuts: int          # tries to shorten the path's travel time by a straight motion
     bounds_margin: float    # m: the x-y box is start and goal widened by this
     waypoint_spacing: float  # m: longest robot-point motion between two waypoints
     handover_xy: float      # m: a waypoint hands over within this (the paper's q_I: 0.1 m)
@@ -50,14 +55,15 @@ class PlanningSettings:
                 raise cfg.ConfigError(f"{key}: missing")
             if field.name == "algorithm":
                 out["algorithm"] = cfg.choice(flat, key, ALGORITHMS)
-            elif field.name in ("max_replans", "seed"):
+            elif field.name in ("max_replans", "seed", "shortcuts"):
                 value = flat[key]  # ROS declares numbers as doubles: 3.0 is 3
                 if (isinstance(value, bool) or not isinstance(value, (int, float))
                         or value != int(value) or value < 0):
                     raise cfg.ConfigError(f"{key}: expected an integer >= 0, got {value!r}")
                 out[field.name] = int(value)
             else:
-                positive = field.name not in ("clearance", "balance_margin", "margin_ramp", "improve_time")
+                positive = field.name not in ("clearance", "balance_margin", "margin_ramp", "improve_time",
+                                                  "checks_per_second")
                 out[field.name] = cfg.number(flat, key, low=0.0, low_open=positive)
         return cls(**out)
 
