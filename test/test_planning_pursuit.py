@@ -5,6 +5,7 @@ import itertools
 import math
 
 import numpy as np
+import pytest
 
 from mirrax_control.controller import Controller
 from mirrax_control.kinematics import evaluate
@@ -151,10 +152,15 @@ def states(start: np.ndarray, waypoints: np.ndarray, step: float = 0.001) -> np.
     return np.concatenate(parts)
 
 
-def test_a_segment_through_a_candidate_row_is_detoured_and_then_driven():
-    straight = Plan(PlanStatus.PLANNED, STALL_GOAL[None], 0.0)
+@pytest.mark.parametrize("cut", [None, 0.07])
+def test_a_segment_through_a_candidate_row_is_detoured_and_then_driven(cut):
+    # cut: the segment split by a waypoint inside the broken stretch (the planner cuts its path
+    # into waypoints between the states it checked), which is dropped
+    ends = [STALL_GOAL] if cut is None else [STALL_START + cut * (STALL_GOAL - STALL_START), STALL_GOAL]
+    straight = Plan(PlanStatus.PLANNED, np.array(ends), 0.0)
     # by hand (Eq. 19): the straight segment has states with wheel 4 in the controller's band at h > 0
     assert any(wheels_in_band_with_h_above_zero(q, 0.0) for q in states(STALL_START, straight.waypoints))
+    assert cut is None or wheels_in_band_with_h_above_zero(ends[0], 0.002)  # in the planner's band
     q, _ = drive(straight, STALL_START, 10.0)
     assert np.abs(q - STALL_GOAL).max() > 0.03  # and the controller stops short of its end
     planner = Planner(MODEL, PARAMS, SETTINGS)

@@ -10,7 +10,8 @@ robot stops (v = 0 with the candidate's row active: README Planner, pocket-0). T
 states every SPACING of B (at most `resolution`) are checked, and FINE more between two of them
 whose candidate wheels differ (the band changed between them); each broken stretch is replaced
 by back-off -> detour -> resume, `precise` waypoints (the set-point stops at each until it is
-reached, navigator.py), the detour a leg offset from the stretch's middle (_detour).
+reached, navigator.py), the detour the stretch shifted by a leg offset (_detour). A stretch may
+span waypoints: the planner cuts its path into waypoints between its checked states.
 """
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ from mirrax_control.planning.validity import (
     World,
 )
 
-BACK_OFF = 3 * SPACING  # m of B before and after a broken stretch: its valid ends
+BACK_OFF = 3 * SPACING  # m of B before and after a broken stretch (waypoints between dropped)
 FINE = 16  # states checked between two that jump
 RADII = (0.03, 0.06, 0.1, 0.15, 0.25, 0.35)  # rad of leg offset tried for the detour, smallest first
 MARGIN = 0.005  # m: a detour's candidate wheels keep h <= -MARGIN ...
@@ -75,22 +76,43 @@ class Repair:
         self._rows = SupportLine(check.model, check.params, band_extra=CANDIDATE_BAND)  # the planner's band
 
     def plan(self, start: np.ndarray, plan: Plan) -> Plan:
-        """plan (from start) with every broken stretch detoured; unchanged when none is, or
-        when a stretch has no detour (the navigator's stall watch then replans)."""
+        """plan (from start) with every broken stretch detoured; a stretch without a detour
+        stays as planned (the navigator's stall watch then replans from where the robot is)."""
         if not plan.ok or len(self.check.ports) or self.check.params.balance_model != "support_line":
             return plan
         start = self.check.measured(start)
         self.check.anchors = self.balance.anchors = [start, plan.waypoints[-1]]
         points = np.vstack([start, plan.waypoints])
-        precise = plan.precise if len(plan.precise) else np.zeros(len(plan.waypoints), dtype=bool)
-        out, flags = [], []
-        for (a, b), flag in zip(itertools.pairwise(points), precise.tolist()):
-            inserted, resume_at_b = self._segment(a, b)
-            out += [*inserted, b]
-            flags += [True] * len(inserted) + [flag or resume_at_b]
-        if len(out) == len(plan.waypoints):
+        lengths = [self.check.bound(a, b) for a, b in itertools.pairwise(points)]
+        at = np.concatenate([[0.0], np.cumsum(lengths)])  # B along the path of each point
+        bad = np.concatenate([at[k] + lengths[k] * self.broken(a, b)
+                              for k, (a, b) in enumerate(itertools.pairwise(points))])
+        if not len(bad):
             return plan
-        return dataclasses.replace(plan, waypoints=np.array(out), precise=np.array(flags))
+        precise = plan.precise if len(plan.precise) else np.zeros(len(plan.waypoints), dtype=bool)
+        out, flags, done = [], [], 0.0  # done: B up to which the path is rebuilt
+        for run in np.split(np.unique(bad), np.flatnonzero(np.diff(np.unique(bad)) > 2 * BACK_OFF) + 1):
+            lo, hi = max(0.0, run[0] - BACK_OFF), min(at[-1], run[-1] + BACK_OFF)
+            a, b = self._point(points, at, lo), self._point(points, at, hi)
+            detour = self._detour(a, b)
+            if detour is None:
+                continue  # this stretch stays as planned
+            keep = (at[1:] > done) & (at[1:] < lo)
+            out += [*plan.waypoints[keep], *([a] if lo > 0.0 else []), *detour, b]
+            flags += [*precise[keep], *([True] if lo > 0.0 else []), *[True] * len(detour), True]
+            done = hi
+        keep = at[1:] > done
+        out += list(plan.waypoints[keep])
+        flags += list(precise[keep])
+        if done >= at[-1]:
+            out[-1] = plan.waypoints[-1]  # the goal, exact
+        return dataclasses.replace(plan, waypoints=np.array(out), precise=np.array(flags, dtype=bool))
+
+    def _point(self, points: np.ndarray, at: np.ndarray, where: float) -> np.ndarray:
+        """The state `where` m of B along the path through points (at: B of each point)."""
+        k = min(int(np.searchsorted(at, where, side="right")) - 1, len(points) - 2)
+        s = (where - at[k]) / max(at[k + 1] - at[k], 1e-12)
+        return _state(points[k] + min(1.0, max(0.0, s)) * self.check.delta(points[k], points[k + 1]))
 
     def broken(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The fractions s in [0, 1] of a -> b at which a checked state breaks the balance level
@@ -98,14 +120,16 @@ class Repair:
         d = self.check.delta(a, b)
         return np.array([t for t in self._fractions(a, b) if not self.balance.valid(a + t * d)])
 
-    def whole(self, a: np.ndarray, b: np.ndarray, margin: float = 0.0) -> bool:
+    def whole(self, a: np.ndarray, b: np.ndarray, margin: float = 0.0,
+              ramps: tuple[bool, bool] = (True, True)) -> bool:
         """Every checked state of a -> b valid (clearance included) and, with `margin`, every
-        candidate wheel's h <= -margin, ramped from 0 at both ends over RAMP of B."""
+        candidate wheel's h <= -margin, ramped from 0 over RAMP of B at the ends in `ramps`."""
         d, bound = self.check.delta(a, b), self.check.bound(a, b)
         s = self._fractions(a, b)
         for t in np.concatenate([s[::COARSE], s]):  # most detours fail on the coarse subset
             q = a + t * d
-            need = margin * min(1.0, t * bound / RAMP, (1.0 - t) * bound / RAMP)
+            need = margin * min(1.0, t * bound / RAMP if ramps[0] else 1.0,
+                                (1.0 - t) * bound / RAMP if ramps[1] else 1.0)
             if not self.check.valid(q) or (need > 0.0 and _candidate_h(self._candidates(q)) > -need):
                 return False
         return True
@@ -123,41 +147,22 @@ class Repair:
         fine = [np.linspace(s[i], s[i + 1], FINE + 2)[1:-1] for i in range(n) if labels[i] != labels[i + 1]]
         return np.sort(np.concatenate([s, *fine]))
 
-    def _segment(self, a: np.ndarray, b: np.ndarray) -> tuple[list[np.ndarray], bool]:
-        """The waypoints to insert between a and b, (back-off,) detour, (resume,) per broken
-        stretch (none when the segment is whole or a stretch has no detour), and whether b
-        itself is the last one's resume."""
-        if not (b[3] - a[3] or b[4] - a[4]):
-            return [], False  # legs fixed, no port: the balance value is a's all along
-        bad = self.broken(a, b)
-        if not len(bad):
-            return [], False
-        d, back = self.check.delta(a, b), BACK_OFF / max(self.check.bound(a, b), 1e-12)
-        inserted: list[np.ndarray] = []
-        hi = 0.0
-        for run in np.split(bad, np.flatnonzero(np.diff(bad) > 2 * back) + 1):
-            lo, hi = max(0.0, float(run[0]) - back), min(1.0, float(run[-1]) + back)
-            start, end = _state(a + lo * d), _state(a + hi * d)
-            detour = self._detour(start, end)
-            if detour is None:
-                return [], False
-            inserted += [start] * (lo > 0.0) + [detour] + [end] * (hi < 1.0)
-        return inserted, hi == 1.0
-
-    def _detour(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-        """A state m off the middle of a -> b by a leg offset, smallest first, such that the states
-        of a -> m and m -> b are all valid, clearance included, with every candidate wheel at
-        h <= -MARGIN away from a and b (the robot tracks the detour a little off it, and the
-        controller slows a candidate's h exponentially as it nears 0; None: none of RADII x
-        DIRECTIONS). States, not the motion check: from a robot held on a candidate's row (h = 0,
-        a replan's start) the Lipschitz bound certifies no motion at all. The states are at most
-        `resolution` apart, so the half-margin argument of validity.py holds for the clearance."""
+    def _detour(self, a: np.ndarray, b: np.ndarray) -> list[np.ndarray] | None:
+        """The stretch a -> b shifted by a leg offset (smallest first): a -> a + o -> b + o -> b,
+        every state of the three motions valid, clearance included, with every candidate wheel
+        at h <= -MARGIN except within RAMP of a and b (the robot tracks the detour a little off
+        it, and the controller slows a candidate's h exponentially as it nears 0), else half of
+        it, else none; None: none of RADII x DIRECTIONS. States, not the motion check: from a robot held on a candidate's row
+        (h = 0, a replan's start) the Lipschitz bound certifies no motion at all. The states are
+        at most `resolution` apart, so the half-margin argument of validity.py holds for the
+        clearance."""
         if not (self.check.valid(a) and self.check.valid(b)):
             return None
-        middle = a + 0.5 * self.check.delta(a, b)
-        for r, k in itertools.product(RADII, range(DIRECTIONS)):
+        for margin, r, k in itertools.product((MARGIN, MARGIN / 2, 0.0), RADII, range(DIRECTIONS)):
             angle = 2.0 * math.pi * k / DIRECTIONS
-            m = _state(middle + np.array([0.0, 0.0, 0.0, r * math.cos(angle), r * math.sin(angle)]))
-            if self.check.valid(m) and self.whole(a, m, MARGIN) and self.whole(m, b, MARGIN):
-                return m
+            offset = np.array([0.0, 0.0, 0.0, r * math.cos(angle), r * math.sin(angle)])
+            m1, m2 = _state(a + offset), _state(b + offset)
+            if (self.check.valid(m1) and self.check.valid(m2) and self.whole(a, m1, margin, (True, False))
+                    and self.whole(m1, m2, margin, (False, False)) and self.whole(m2, b, margin, (False, True))):
+                return [m1, m2]
         return None
