@@ -83,8 +83,9 @@ def test_installed_setpoint_node_starts_publishes_and_stops_safely(install):
                 proc.kill()
                 pytest.fail("setpoint_node still running 60 s after SIGINT:\n"
                             + proc.communicate(timeout=10)[0][-3000:])
-            r.spin_for(0.2)
-            assert np.all(np.array(wheels.last.data) == 0.0), "last command is not the safe one"
+            # its last command, acked before it exited: the safe one (nothing follows it)
+            assert r.spin_until(lambda: np.all(np.array(wheels.last.data) == 0.0), 5.0), \
+                "last command is not the safe one"
         assert proc.wait(timeout=5) == 0
     finally:
         if proc.poll() is None:

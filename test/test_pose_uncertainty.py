@@ -87,6 +87,7 @@ class CovariancePose:
 
     def __init__(self, node, q, covariance, age):
         self.node, self.q, self.covariance, self.age = node, q, covariance, age
+        self.sent = 0  # poses published
         self.pub = node.create_publisher(PoseWithCovarianceStamped, "pose_cov", qos_profile_sensor_data)
         self.joints = node.create_publisher(JointState, "joint_states", qos_profile_sensor_data)
         node.create_timer(0.02, self._tick)
@@ -100,6 +101,7 @@ class CovariancePose:
         msg.pose.pose.orientation.w = 1.0
         msg.pose.covariance = covariance_values(self.covariance)
         self.pub.publish(msg)
+        self.sent += 1
         joints = JointState(name=["phi1", "phi2"], position=list(self.q[3:]))
         joints.header.stamp = msg.header.stamp
         self.joints.publish(joints)
@@ -141,7 +143,8 @@ def test_setpoint_node_margins_from_the_pose_covariance(tmp_path):
         assert 0.1 <= node.margins.values()["pose_age_max_s"] <= 0.25
         # a covariance that is not one drops the message (the pose stops updating)
         source.covariance = np.diag([-1.0, 0.01, 0.01])
-        r.spin_for(0.1)
+        sent = source.sent
+        assert r.spin_until(lambda: source.sent >= sent + 5, 5.0)  # none of the good ones in flight
         stopped = node.inputs.pose_time
-        r.spin_for(0.3)
+        assert r.spin_until(lambda: source.sent >= sent + 20, 5.0)
         assert node.inputs.pose_time == stopped
