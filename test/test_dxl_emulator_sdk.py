@@ -137,7 +137,13 @@ def test_bus_watchdog(bus) -> None:
     assert emulator.value(1, ct.GOAL_VELOCITY) == 0
     assert ph.read4ByteTxRx(port, 1, ct.PRESENT_VELOCITY.address) == (0, COMM_SUCCESS, 0)
     assert ph.write4ByteTxRx(port, 1, ct.GOAL_VELOCITY.address, 80) == (COMM_SUCCESS, ct.ERROR_DATA_RANGE)
+    # e-Manual, Bus Watchdog(98): 0 clears the Bus Watchdog Error; a new time (1..127) does not
+    # (the register keeps reading -1 and the goals stay read-only)
+    ph.write1ByteTxRx(port, 1, ct.BUS_WATCHDOG.address, 5)
+    assert ph.read1ByteTxRx(port, 1, ct.BUS_WATCHDOG.address) == (0xFF, COMM_SUCCESS, 0)  # -1
+    assert ph.write4ByteTxRx(port, 1, ct.GOAL_VELOCITY.address, 80) == (COMM_SUCCESS, ct.ERROR_DATA_RANGE)
     assert ph.write1ByteTxRx(port, 1, ct.BUS_WATCHDOG.address, 0) == (COMM_SUCCESS, 0)
+    assert ph.read1ByteTxRx(port, 1, ct.BUS_WATCHDOG.address) == (0, COMM_SUCCESS, 0)
     assert ph.write4ByteTxRx(port, 1, ct.GOAL_VELOCITY.address, 80) == (COMM_SUCCESS, 0)
 
 

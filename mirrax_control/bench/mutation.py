@@ -37,7 +37,10 @@ CORE_TESTS = ("test/test_constraints.py", "test/test_controller.py", "test/test_
 MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     "constraints": ("mirrax_control/constraints/*", CORE_TESTS),
     "controller": ("mirrax_control/controller.py", CORE_TESTS),
-    "solvers": ("mirrax_control/solvers.py", (*CORE_TESTS, "test/test_contact.py")),
+    # the backends through the controller's QPs and the contact QPs (test_constraints, _balance
+    # and _culling reach the solvers only through the controller: a survivor cost 33 s with them)
+    "solvers": ("mirrax_control/solvers.py",
+                ("test/test_solvers.py", "test/test_controller.py", "test/test_contact.py")),
     # the servo chain through dynamixel_sdk and the emulator on a pty (test_chain.py runs nodes
     # over DDS: not here)
     "units": ("mirrax_control/dynamixel/units.py",

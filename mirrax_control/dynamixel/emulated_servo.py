@@ -1,6 +1,7 @@
 """One emulated XM430-W350: its control table and what the e-Manual says it does with it.
 
-Modelled: the EEPROM lock while torque is on, value ranges, the bus watchdog, Drive Mode
+Modelled: the EEPROM lock while torque is on, value ranges, the bus watchdog (its error
+cleared by writing 0 only), Drive Mode
 (reverse direction, time-based profile), Homing Offset, the turn count lost at power-up and
 reboot, the profile reset on a mode change, and simple dynamics (velocity mode at Goal
 Velocity, position modes at the profile's speed).
@@ -130,6 +131,8 @@ class Servo:
     def _apply(self, reg: ct.Register, value: int) -> None:
         if reg is ct.TORQUE_ENABLE and value and self.get(ct.HARDWARE_ERROR_STATUS):
             return  # after a shutdown only a reboot lets torque back on
+        if reg is ct.BUS_WATCHDOG and value and self.get(ct.BUS_WATCHDOG) == -1:
+            return  # e-Manual, Bus Watchdog(98): only writing 0 clears the Bus Watchdog Error
         changed = self.get(reg) != value
         self._set(reg, value)
         if reg is ct.OPERATING_MODE and changed:  # a mode change resets the profile
