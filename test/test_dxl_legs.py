@@ -234,6 +234,13 @@ def test_position_mode_legs_get_their_joint_limits_as_position_limits(tmp_path: 
             assert emulator.value(i, ct.OPERATING_MODE) == ct.MODE_POSITION
             assert (emulator.value(i, ct.MIN_POSITION_LIMIT), emulator.value(i, ct.MAX_POSITION_LIMIT)) == (326, 1630)
         np.testing.assert_allclose(chain.position[4:6], [1.5, -1.5], atol=TICK * 3)
-        chain.cycle(np.zeros(4), [9.0, -9.0])  # clamped by the chain too: 1630 ticks both
-        assert [emulator.value(5, ct.GOAL_POSITION), emulator.value(6, ct.GOAL_POSITION)] == [1630, 1630]
+        # clamped by the chain too: 1630 ticks both. Cycles (with the health read that re-arms a
+        # bus watchdog) until written: a stall of this busy process can trip the watchdog first
+        def goals() -> list[int]:
+            return [emulator.value(5, ct.GOAL_POSITION), emulator.value(6, ct.GOAL_POSITION)]
+        for _ in range(50):
+            chain.cycle(np.zeros(4), [9.0, -9.0], health=1)
+            if goals() == [1630, 1630]:
+                break
+        assert goals() == [1630, 1630]
         chain.shutdown(keep_leg_torque=False)

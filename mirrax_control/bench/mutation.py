@@ -46,7 +46,8 @@ MODULES: dict[str, tuple[str, tuple[str, ...]]] = {
     "units": ("mirrax_control/dynamixel/units.py",
               ("test/test_dxl_units.py", "test/test_dxl_emulator_sdk.py", "test/test_dxl_legs.py")),
     "chain": ("mirrax_control/dynamixel/chain.py",
-              ("test/test_dxl_legs.py", "test/test_dxl_shutdown.py", "test/test_dxl_emulator_sdk.py")),
+              ("test/test_dxl_legs.py", "test/test_dxl_faults.py", "test/test_dxl_shutdown.py",
+               "test/test_dxl_emulator_sdk.py")),
     # the nodes' safety paths, in their ROS-free modules: the modes (the input-age and safe-command
     # decisions), input freshness, the cycle schedule and its watchdog, the message checks
     # (the mock's command check), the driver's command check, clamp and stale-command hold

@@ -1,0 +1,120 @@
+"""The servo chain's fault handling against the emulator through dynamixel_sdk: a servo that stops
+answering and comes back, torque off and on, hardware errors by action. ROS-free.
+
+Hand values (XM430-W350 e-Manual, config/driver.yaml's gear 3): a wheel at 1 rad/s turns its
+motor at 3 rad/s = 28.648 rpm = 125.1 units of Goal Velocity (0.229 rpm): 125. Bus Watchdog
+100 ms = 5 units of 20 ms; armed, it reads 5, or -1 once it ran out (a stall of this busy test
+process between two packets). Shutdown's default 0x34 (overload, electrical shock, overheating)
+turns the torque off by itself; an input voltage error (0x01) does not: then only the driver's
+"torque_off" action does.
+"""
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from dxl_fixtures import LEG_SHAFTS, chain_config, emulated_bus
+
+from mirrax_control.dynamixel import control_table as ct
+from mirrax_control.dynamixel.chain import ServoChain
+from mirrax_control.dynamixel.emulator import Emulator
+
+WHEEL_1_RAD_S = 125
+ARMED = (5, -1)  # Bus Watchdog 100 ms, or run out since
+WHEELS = [1.0, 1.0, 1.0, 1.0]
+
+
+@pytest.fixture
+def bus(tmp_path: Path) -> Iterator[Emulator]:
+    with emulated_bus(tmp_path, shafts=LEG_SHAFTS) as emulator:  # legs where one reading is one angle
+        yield emulator
+
+
+def new_chain(emulator: Emulator, logs: list[str]) -> ServoChain:
+    chain = ServoChain(chain_config(emulator.port), lambda level, msg: logs.append(f"[{level}] {msg}"))
+    chain.connect(strict=True)
+    return chain
+
+
+def cycle_until(chain: ServoChain, until: Callable[[], object], health: int | None = None,
+                recover: bool = False, cycles: int = 400) -> bool:
+    """Cycle (bounded in count; each cycle waits for its packets) until `until()`; the health
+    reads every 10th cycle unless `health` is given, as in driver_node (they re-arm a bus
+    watchdog that a stall of this busy test process let run out)."""
+    for k in range(cycles):
+        if recover:
+            chain.recover()
+        chain.cycle(np.array(WHEELS), None, (1 if k % 10 == 0 else 0) if health is None else health)
+        if until():
+            return True
+    return bool(until())
+
+
+def test_a_servo_that_stops_answering_is_marked_missing_and_reinitialised_when_back(bus: Emulator) -> None:
+    logs: list[str] = []
+    chain = new_chain(bus, logs)
+    bus.silence(2)
+    assert cycle_until(chain, lambda: not chain.status[1].responding)
+    assert chain.status[1].message.startswith("not responding: ")
+    assert chain.velocity[1] == 0.0 and chain.status[1].packet_errors >= chain.cfg.max_missed
+    missing = [m for m in logs if m.startswith("[error] servo ID 2 (wheel2) not responding")]
+    chain.recover()  # still silent: no second error, the reason kept
+    chain.cycle(np.array(WHEELS), None)
+    assert len(missing) == 1 and len([m for m in logs if "servo ID 2 (wheel2) not responding" in m]) == 1
+    assert chain.status[1].message.startswith("not responding: ")
+    bus.silence(2, False)  # a restart meanwhile: torque off, watchdog off
+    bus.power_cycle(2)
+    assert cycle_until(chain, lambda: bus.value(2, ct.GOAL_VELOCITY) == WHEEL_1_RAD_S, recover=True), logs[-3:]
+    assert chain.status[1].responding and chain.status[1].message == "OK"
+    assert "[info] servo ID 2 (wheel2) answers again: re-initialised" in logs
+    assert bus.value(2, ct.TORQUE_ENABLE) == 1 and bus.value(2, ct.BUS_WATCHDOG) in ARMED
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_torque_off_and_on(bus: Emulator) -> None:
+    logs: list[str] = []
+    chain = new_chain(bus, logs)
+    chain.set_torque(False)
+    assert [bus.value(i, ct.TORQUE_ENABLE) for i in range(1, 7)] == [0] * 6
+    for _ in range(3):  # torque off: no goals written
+        chain.cycle(np.array(WHEELS), [1.0, -1.0])
+    assert [bus.value(i, ct.GOAL_VELOCITY) for i in range(1, 5)] == [0] * 4
+    chain.set_torque(True)
+    assert [bus.value(i, ct.TORQUE_ENABLE) for i in range(1, 7)] == [1] * 6
+    assert all(bus.value(i, ct.BUS_WATCHDOG) in ARMED for i in range(1, 7))
+    assert cycle_until(chain, lambda: [bus.value(i, ct.GOAL_VELOCITY) for i in range(1, 5)] == [WHEEL_1_RAD_S] * 4)
+    bus.silence(3)  # torque on with a servo that does not answer: marked missing, the rest on
+    errors = chain.status[2].packet_errors
+    chain.set_torque(True)
+    assert not chain.status[2].responding and chain.status[2].packet_errors == errors + 1
+    assert chain.status[2].message.startswith("not responding: initialisation for torque on failed: ")
+    assert all(chain.status[j].responding for j in (0, 1, 3, 4, 5))
+    bus.silence(3, False)
+    bus.silence(4)  # torque off with a servo that does not answer: the others still off
+    errors, warnings = chain.status[3].packet_errors, len(logs)
+    chain.set_torque(False)
+    assert chain.status[3].packet_errors == errors + 1
+    assert [m for m in logs[warnings:] if m.startswith("[warn] ") and "ID 4" in m], logs[warnings:]
+    assert [bus.value(i, ct.TORQUE_ENABLE) for i in (1, 2, 5, 6)] == [0] * 4
+    chain.shutdown(keep_leg_torque=False)
+
+
+@pytest.mark.parametrize(("action", "torque"), [("torque_off", 0), ("report", 1)])
+def test_an_input_voltage_error_turns_the_torque_off_only_by_the_torque_off_action(
+        bus: Emulator, action: str, torque: int) -> None:
+    logs: list[str] = []
+    chain = new_chain(bus, logs)
+    chain.hardware_error_action = action
+    bus.set_hardware_error(3, 0x01)
+    assert bus.value(3, ct.TORQUE_ENABLE) == 1  # not in Shutdown 0x34: the servo keeps its torque
+    assert cycle_until(chain, lambda: chain.status[2].hardware_error == 0x01, health=1)
+    assert bus.value(3, ct.TORQUE_ENABLE) == torque
+    assert logs.count("[error] servo ID 3 (wheel3) hardware error 0x01: input voltage") == 1
+    for _ in range(3):  # the same bits again: no second log, no second torque-off
+        chain.cycle(np.array(WHEELS), None, 1)
+    assert sum("hardware error" in m for m in logs) == 1
+    bus.set_hardware_error(3, 0)
+    assert cycle_until(chain, lambda: chain.status[2].hardware_error == 0, health=1)
+    assert "[info] servo ID 3 (wheel3) hardware error 0x00: cleared" in logs
+    assert all(st.reboots == 0 for st in chain.status)
+    chain.shutdown(keep_leg_torque=False)
