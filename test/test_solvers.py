@@ -31,10 +31,13 @@ UPPER = np.array([1.0, INF, 5.0])
 X = np.array([1.0, 1.5, 0.0, 0.0, 0.0])
 Y = np.array([1.0, -0.5, 0.0])
 TOL = 1e-9  # both solve these exactly (DAQP: its active set; OSQP: polished)
+# OSQP's own default: no wall-clock bound (OSQP_TIME_LIMIT, 5 ms, would send a step of a test
+# process that loses its core to the fallback)
+UNTIMED = {"time_limit": 1e10}
 
 
 def backends() -> list:
-    return [DaqpBackend(), OsqpBackend()]
+    return [DaqpBackend(), OsqpBackend(settings=UNTIMED)]
 
 
 @pytest.mark.parametrize("backend", backends(), ids=["daqp", "osqp"])
@@ -53,6 +56,7 @@ def test_hand_worked_qps_are_solved_exactly(backend) -> None:
     for s in (a, b, c):
         assert (s.solved, s.backend, s.fallback, s.at_limit) == (True, name, False, False)
         assert s.iterations >= 1 and s.solve_time >= 0.0
+        assert s.status == ("daqp exitflag 1" if name == "daqp" else "solved")
 
 
 def test_daqp_returns_the_multipliers_with_their_sign() -> None:
@@ -71,7 +75,7 @@ def test_osqp_frees_the_rows_the_last_problem_used_beyond_these() -> None:
     (v0 <= 1, v1 <= 0, v2 >= 3) must not constrain the second (all 17 rows loose)."""
     loose = np.tile(E[0], (17, 1))
     tight = np.array([E[0], E[1], E[2]])
-    backend = OsqpBackend()
+    backend = OsqpBackend(settings=UNTIMED)
     with quiet_solver():
         first = backend.solve(E, Q, np.vstack([loose, tight]), np.r_[np.full(17, -INF), -INF, -INF, 3.0],
                               np.r_[np.full(17, 100.0), 1.0, 0.0, INF])
@@ -79,13 +83,13 @@ def test_osqp_frees_the_rows_the_last_problem_used_beyond_these() -> None:
         second = backend.solve(E, Q, loose, np.full(17, -INF), np.full(17, 100.0))
     np.testing.assert_allclose(first.x, [1.0, 0.0, 3.0, 0, 0], atol=TOL)
     np.testing.assert_allclose(second.x, [2.0, 1.0, 0, 0, 0], atol=TOL)  # unconstrained
-    assert backend.capacity == 32 and second.solved
+    assert backend.capacity == 32 and all(s.backend == "osqp" and not s.fallback for s in (first, second))
 
 
 def test_osqp_sees_a_p_changed_in_place() -> None:
     """The controller may pass the same writable P array with new values (damping)."""
     p = np.eye(5)
-    backend = OsqpBackend()
+    backend = OsqpBackend(settings=UNTIMED)
     with quiet_solver():
         a = backend.solve(p, Q, G, LOWER, UPPER)
         p *= 4.0  # P = 4 I: (0.5, 1.5, 0, 0, 0), as in the hand-worked case above
@@ -96,12 +100,13 @@ def test_osqp_sees_a_p_changed_in_place() -> None:
     np.testing.assert_allclose(a.x, X, atol=TOL)
     np.testing.assert_allclose(b.x, [0.5, 1.5, 0, 0, 0], atol=TOL)
     np.testing.assert_allclose(c.x, X, atol=TOL)
+    assert all(s.backend == "osqp" and not s.fallback for s in (a, b, c))  # OSQP's own answers
 
 
 def test_osqp_at_its_iteration_limit_falls_back_to_daqp() -> None:
     with quiet_solver():
-        saved = OsqpBackend(settings={"max_iter": 1}).solve(E, Q, G, LOWER, UPPER)
-        alone = OsqpBackend(fallback=False, settings={"max_iter": 1}).solve(E, Q, G, LOWER, UPPER)
+        saved = OsqpBackend(settings={**UNTIMED, "max_iter": 1}).solve(E, Q, G, LOWER, UPPER)
+        alone = OsqpBackend(fallback=False, settings={**UNTIMED, "max_iter": 1}).solve(E, Q, G, LOWER, UPPER)
     assert (saved.solved, saved.backend, saved.fallback, saved.at_limit) == (True, "daqp", True, True)
     assert saved.status == "daqp exitflag 1" and saved.iterations >= 1 + 2
     np.testing.assert_allclose(saved.x, X, atol=TOL)
@@ -110,7 +115,7 @@ def test_osqp_at_its_iteration_limit_falls_back_to_daqp() -> None:
 
 def test_osqp_is_warm_started_from_daqps_answer_after_a_fallback() -> None:
     """After the fallback OSQP starts at DAQP's optimum (x and y): one iteration then solves."""
-    backend = OsqpBackend(settings={"max_iter": 1, "polishing": False, "check_termination": 1})
+    backend = OsqpBackend(settings={**UNTIMED, "max_iter": 1, "polishing": False, "check_termination": 1})
     with quiet_solver():
         first = backend.solve(E, Q, G, LOWER, UPPER)
         second = backend.solve(E, Q, G, LOWER, UPPER)
@@ -121,6 +126,7 @@ def test_osqp_is_warm_started_from_daqps_answer_after_a_fallback() -> None:
 
 def test_daqp_at_its_iteration_limit_falls_back_to_a_cold_osqp(monkeypatch) -> None:
     monkeypatch.setattr(solvers, "DAQP_ITER_LIMIT", 1)  # two active rows need two iterations
+    monkeypatch.setitem(solvers.RETRY_SETTINGS, "time_limit", UNTIMED["time_limit"])
     with quiet_solver():
         saved = DaqpBackend().solve(E, Q, G, LOWER, UPPER)
         alone = DaqpBackend(fallback=False).solve(E, Q, G, LOWER, UPPER)
