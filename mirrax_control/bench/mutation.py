@@ -131,8 +131,10 @@ def run(tree: Path, modules: list[str], jobs: int, workdir: Path,
             shutil.copy2(source, workdir / name)
     (workdir / "pyproject.toml").write_text(configuration(modules, tree, timeout_multiplier))
     mutmut = [sys.executable, "-m", "mutmut"]
-    subprocess.run(["nice", "-n", "10", *mutmut, "run", "--max-children", str(jobs), *(mutants or [])],
-                   cwd=workdir, check=False, stdout=subprocess.DEVNULL)
+    result = subprocess.run(["nice", "-n", "10", *mutmut, "run", "--max-children", str(jobs), *(mutants or [])],
+                            cwd=workdir, check=False, stdout=subprocess.PIPE, text=True, errors="replace")
+    if result.returncode:  # e.g. "Failed to run clean test": a selected test failed without a mutant
+        print("\n".join(result.stdout.splitlines()[-20:]), file=sys.stderr)
     out = subprocess.run([*mutmut, "results", "--all", "true"], cwd=workdir, check=True,
                          capture_output=True, text=True).stdout
     return parse_results(out)
