@@ -3,6 +3,12 @@
 Every SDK call goes through `_io`, which turns a vanished port (pyserial/OS errors) into
 PortLost and leaves the port usable after ANY exception (a KeyboardInterrupt from SIGINT
 included); a missing or bad status packet is a BusError naming the servo and the register.
+
+A status packet may come late (a busy computer): the SDK flushes what has arrived before each
+transmission, but one arriving after that answers the next instruction to the same servo, as
+the SDK matches a status by the servo ID alone (the rig's "servo ID 1 is model 21248": another
+status's bytes read as a model number). So a ping or read takes only a status with its own
+parameter count (or an error status, which has none).
 """
 from __future__ import annotations
 
@@ -16,15 +22,26 @@ from typing import TypeVar
 import serial
 from dynamixel_sdk import (
     COMM_SUCCESS,
+    INST_PING,
+    INST_READ,
     GroupSyncRead,
     GroupSyncWrite,
     PacketHandler,
     PortHandler,
 )
+from dynamixel_sdk.protocol2_packet_handler import (
+    PKT_ERROR,
+    PKT_ID,
+    PKT_INSTRUCTION,
+    PKT_LENGTH_H,
+    PKT_LENGTH_L,
+    PKT_PARAMETER0,
+)
 
 from mirrax_control.dynamixel import control_table as ct
 
 T = TypeVar("T")
+STATUS_FIELDS = 4  # instruction, error and CRC: a status's length field minus its parameters
 
 
 class BusError(RuntimeError):
@@ -122,16 +139,41 @@ class DxlBus:
         if error & ~ct.ERROR_ALERT:
             raise BusError(f"{what}: {self._ph.getRxPacketError(error)}")
 
+    def _ask(self, dxl_id: int, instruction: int, params: list[int], answer: int) -> tuple[bytes, int, int]:
+        """One instruction and its status: (the status's parameters, result, error). A status of
+        `dxl_id` with other than `answer` parameters and no error answers an earlier instruction:
+        skipped, the wait for this one's goes on (the SDK's timeout, set at the transmission)."""
+        tx = [0] * PKT_PARAMETER0 + list(params) + [0, 0]
+        tx[PKT_ID], tx[PKT_INSTRUCTION] = dxl_id, instruction
+        tx[PKT_LENGTH_L], tx[PKT_LENGTH_H] = (len(params) + 3) & 0xFF, (len(params) + 3) >> 8
+
+        def transfer() -> tuple[list[int], int, int]:
+            rx, result, error = self._ph.txRxPacket(self._port, tx)
+            while result == COMM_SUCCESS and (
+                    rx[PKT_ID] != dxl_id or (rx[PKT_LENGTH_L] | rx[PKT_LENGTH_H] << 8) - STATUS_FIELDS
+                    != answer and not error & ~ct.ERROR_ALERT):
+                self._port.is_using = True  # rxPacket clears it
+                rx, result = self._ph.rxPacket(self._port, False)
+                error = rx[PKT_ERROR] if result == COMM_SUCCESS else 0
+            return rx, result, error
+
+        rx, result, error = self._io(transfer)
+        ok = result == COMM_SUCCESS
+        return bytes(rx[PKT_PARAMETER0 + 1:PKT_PARAMETER0 + 1 + answer]) if ok else b"", result, error
+
     def ping(self, dxl_id: int) -> int:
         """Model number of `dxl_id`."""
-        model, result, error = self._io(lambda: self._ph.ping(self._port, dxl_id))
+        data, result, error = self._ask(dxl_id, INST_PING, [], 3)
         self._check(f"ping of servo ID {dxl_id} on {self.port_name} at {self.baudrate} baud",
                     result, error)
-        return model
+        return int.from_bytes(data[:2], "little")
+
+    def _read(self, dxl_id: int, address: int, length: int) -> tuple[bytes, int, int]:
+        return self._ask(dxl_id, INST_READ, list(address.to_bytes(2, "little") + length.to_bytes(2, "little")),
+                         length)
 
     def read(self, dxl_id: int, reg: ct.Register) -> int:
-        data, result, error = self._io(
-            lambda: self._ph.readTxRx(self._port, dxl_id, reg.address, reg.size))
+        data, result, error = self._read(dxl_id, reg.address, reg.size)
         self._check(f"read of {reg.name} ({reg.address}) from servo ID {dxl_id}", result, error)
         return ct.decode(reg, data, reg.address)
 
@@ -171,10 +213,9 @@ class DxlBus:
         return {dxl_id: bytes(data) for dxl_id, data in group.data_dict.items()}
 
     def read_block(self, dxl_id: int, address: int, length: int) -> bytes:
-        data, result, error = self._io(
-            lambda: self._ph.readTxRx(self._port, dxl_id, address, length))
+        data, result, error = self._read(dxl_id, address, length)
         self._check(f"read of {length} bytes at {address} from servo ID {dxl_id}", result, error)
-        return bytes(data)
+        return data
 
 
 def usb_latency_timer(port: str, want_ms: int = 1) -> tuple[int | None, str, bool]:
