@@ -1,13 +1,16 @@
 """The emulator answers dynamixel_sdk's own calls over a pty, as an XM430-W350 chain would.
 
-The emulator thread shares this process's GIL and the machine's cores: the port's status
-timeout is long (the SDK's default 34 ms is shorter than a busy machine's scheduling delays),
-so only the cases that expect no answer wait for it. Motion is checked by direction here and
+The emulator thread shares this process's GIL and the machine's cores: a status packet may
+come seconds late on a busy machine (a niced run at load 20 timed a ping out after 0.5 s). The
+port's status timeout is a hang guard only, 10 s, as the SDK returns on the answer; the cases
+that expect no answer (a missing ID, a dropped status, a silenced servo, a corrupt broadcast)
+wait SILENT_MARGIN_MS, as no answer ever comes. Motion is checked by direction here and
 by exact numbers in test_dxl_servo_model.py (explicit dt, no wall clock).
 """
 import termios
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -27,7 +30,18 @@ from mirrax_control.dynamixel import protocol as pr
 from mirrax_control.dynamixel.bus import DxlPort
 from mirrax_control.dynamixel.emulator import Emulator
 
-TIMEOUT_MARGIN_MS = 500.0
+TIMEOUT_MARGIN_MS = 10_000.0  # hang guard for the answered cases
+SILENT_MARGIN_MS = 50.0       # for the cases that expect no answer at all
+
+
+@contextmanager
+def silent(port: DxlPort) -> Iterator[None]:
+    """The next transfers expect no status packet: a short timeout."""
+    port.margin_ms = SILENT_MARGIN_MS
+    try:
+        yield
+    finally:
+        port.margin_ms = TIMEOUT_MARGIN_MS
 
 
 @pytest.fixture
@@ -45,7 +59,8 @@ def test_ping_read_write(bus) -> None:
     _emulator, port, ph = bus
     for dxl_id in range(1, 7):
         assert ph.ping(port, dxl_id) == (ct.MODEL_NUMBER_XM430_W350, COMM_SUCCESS, 0)
-    assert ph.ping(port, 9)[1] == COMM_RX_TIMEOUT
+    with silent(port):
+        assert ph.ping(port, 9)[1] == COMM_RX_TIMEOUT
     assert ph.read1ByteTxRx(port, 1, ct.RETURN_DELAY_TIME.address) == (250, COMM_SUCCESS, 0)
     assert ph.write1ByteTxRx(port, 1, ct.RETURN_DELAY_TIME.address, 0) == (COMM_SUCCESS, 0)
     assert ph.write1ByteTxRx(port, 1, ct.OPERATING_MODE.address, ct.MODE_VELOCITY) == (COMM_SUCCESS, 0)
@@ -114,7 +129,7 @@ def test_bad_crc_gets_crc_error_status(bus) -> None:
     broadcast = bytearray(pr.encode(pr.BROADCAST_ID, pr.INST_PING))
     broadcast[-2] ^= 0x01
     port.writePort(bytes(broadcast))
-    port.setPacketTimeoutMillis(50)
+    port.setPacketTimeoutMillis(SILENT_MARGIN_MS)
     assert ph.rxPacket(port, False)[1] == COMM_RX_TIMEOUT
     assert emulator.crc_errors == 2
 
@@ -150,7 +165,8 @@ def test_bus_watchdog(bus) -> None:
 def test_fault_injection(bus) -> None:
     emulator, port, ph = bus
     emulator.drop_status(1, dxl_id=2)
-    assert ph.ping(port, 2)[1] == COMM_RX_TIMEOUT
+    with silent(port):
+        assert ph.ping(port, 2)[1] == COMM_RX_TIMEOUT
     assert ph.ping(port, 2)[1] == COMM_SUCCESS
     emulator.corrupt_status(1)
     assert ph.ping(port, 1)[1] == COMM_RX_CORRUPT
@@ -158,7 +174,8 @@ def test_fault_injection(bus) -> None:
     read = GroupSyncRead(port, ph, ct.FAST_READ_ADDRESS, ct.FAST_READ_LENGTH)
     for dxl_id in range(1, 7):
         read.addParam(dxl_id)
-    assert read.txRxPacket() == COMM_RX_TIMEOUT
+    with silent(port):
+        assert read.txRxPacket() == COMM_RX_TIMEOUT
     emulator.silence(3, False)
     assert read.txRxPacket() == COMM_SUCCESS
     ph.write1ByteTxRx(port, 6, ct.TORQUE_ENABLE.address, 1)
