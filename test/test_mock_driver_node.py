@@ -27,6 +27,7 @@ DOCS = Path(__file__).resolve().parents[1] / "msg_docs" / "mock_driver_node.md"
 
 PERIOD = 1.0 / 50.0    # s, the default sim_rate_hz: the longest integration step
 TIMEOUT = 0.2          # s, the default command_timeout
+HANG_S = 30.0          # s, a bound on waits for what a few seconds bring unloaded (a hang guard)
 
 
 class Ticks:
@@ -141,7 +142,7 @@ def test_slip_noise_latency_and_pose():
         Commander(r.probe, wheels=u[:4])
         pose = r.listen(PoseStamped, "pose", qos_profile_sensor_data)
         joints = r.listen(JointState, "joint_states", qos_profile_sensor_data)
-        assert r.spin_until(lambda: mock.q[0] > 0.03, 5.0)
+        assert r.spin_until(lambda: mock.q[0] > 0.03, HANG_S)  # 1.2 s of fresh commands
         assert mock.odometry.q[0] == pytest.approx(2.0 * mock.q[0], rel=0.1)  # slip
         p = pose.last.pose
         assert p.position.x == pytest.approx(mock.q[0], abs=0.1)
@@ -149,13 +150,14 @@ def test_slip_noise_latency_and_pose():
         assert pose.last.header.frame_id == "odom"
         legs = np.array([m.position[4:] for m in joints.messages])
         assert 0.002 < np.std(legs) < 0.05  # noisy around 0
-        # each odom goes out in the first tick at least `latency` after the tick that measured it:
-        # never earlier, and (the median, which a few stalls of a busy machine do not move)
-        # within two ticks later
-        delays = np.array(published) - np.array(measured[:len(published)])
-        assert len(delays) >= 10
-        assert delays.min() >= 0.2
-        assert np.median(delays) <= 0.2 + 2 * PERIOD
+        # each odom goes out in the first tick at least `latency` after the tick that measured it
+        # (by the node's clock, whatever the ticks' spacing on a busy machine): the tick that
+        # sent it is the last one to start before it went out
+        ticks, sent = np.array(measured), len(published)
+        assert sent >= 10
+        sender = np.searchsorted(ticks, published, side="right") - 1
+        assert np.all(ticks[sender] >= ticks[:sent] + 0.2)      # never earlier
+        assert np.all(ticks[sender - 1] < ticks[:sent] + 0.2)   # and not a tick later
 
 
 def taken_commands(mock):
