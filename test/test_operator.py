@@ -26,7 +26,14 @@ ROOT = Path(__file__).resolve().parents[1]
 Q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.3])
 WINDOW = 20     # commands observed while stopped: a second at RATE
 TIMEOUT = 10.0  # s, bound of every wait (a loaded machine)
-IN_FLIGHT = 3   # moving commands published before the stop's own safe one may still arrive
+RECEIVED = 3    # safe commands received over DDS after the first (KEEP_LAST 1: some may be lost)
+
+
+def sent(publisher) -> list:
+    """Every message `publisher` sends, in order (wraps its publish)."""
+    messages, publish = [], publisher.publish
+    publisher.publish = lambda msg: (messages.append(msg), publish(msg))[1]
+    return messages
 
 
 class Rig:
@@ -51,6 +58,16 @@ class Rig:
         self.diags = r.listen(DiagnosticArray, "/diagnostics")
         self.clients = {name: probe.create_client(Trigger, f"/setpoint_node/{name}")
                         for name in ("stop", "resume", "cancel_goal")}
+        # the node's own record: what it sent, and how much it had sent when it handled a stop
+        self.sent_wheels, self.sent_legs = sent(self.node.wheel_pub), sent(self.node.leg_pub)
+        self.stops: list[tuple[int, int]] = []
+        on_stop = self.node.operator._on_stop
+
+        def recorded() -> None:
+            self.stops.append((len(self.sent_wheels), len(self.sent_legs)))
+            on_stop()
+
+        self.node.operator._on_stop = recorded
 
     def _robot(self) -> None:
         msg = Odometry()
@@ -85,21 +102,26 @@ class Rig:
         return len(self.wheels.messages), len(self.legs.messages)
 
     def safe_since(self, mark: tuple[int, int], count: int = WINDOW) -> tuple[list, list]:
-        """The commands from the first safe one after `mark` (one publisher's messages arrive in
-        order, and before it the robot was moving: that is the stop's own), once `count` wheel
-        commands have followed it; at most IN_FLIGHT moving commands may come before it."""
+        """What the node sent from its handling of the last stop on (the first is the stop's own
+        command), once `count` wheel commands have been sent; with what was received from the
+        first safe command after `mark` on (one publisher's messages arrive in order, and before
+        it the robot was moving), once RECEIVED more have come. Counts of the node's sends, not
+        time: a busy machine runs many control steps during the service call."""
+        assert self.stops, "the node handled no stop"
+        wheels_sent, legs_sent = self.stops[-1]
+
         def found() -> int | None:
             return next((i for i in range(mark[0], len(self.wheels.messages))
                          if not np.any(self.wheels.messages[i].data)), None)
 
-        assert self.r.spin_until(lambda: found() is not None
-                                 and len(self.wheels.messages) >= found() + count, TIMEOUT)
+        assert self.r.spin_until(lambda: len(self.sent_wheels) >= wheels_sent + count
+                                 and found() is not None
+                                 and len(self.wheels.messages) >= found() + RECEIVED, TIMEOUT)
         wheels_at = found()
-        assert wheels_at - mark[0] <= IN_FLIGHT
         legs_at = next(i for i in range(mark[1], len(self.legs.messages))
                        if list(self.legs.messages[i].data) == Q0[3:5].tolist())
-        assert legs_at - mark[1] <= IN_FLIGHT
-        return self.wheels.messages[wheels_at:], self.legs.messages[legs_at:]
+        return (self.sent_wheels[wheels_sent:] + self.wheels.messages[wheels_at:],
+                self.sent_legs[legs_sent:] + self.legs.messages[legs_at:])
 
     def status(self) -> dict[str, str]:
         status = self.diags.last.status[0]
