@@ -6,6 +6,8 @@ CPU for these short callbacks and, driven by spin_once, could not hold 20 Hz on 
 (MarkerArray on `obstacles`) and set-points (goal_legs + goal_pose, the next one once within the
 current one's tolerance) as messages, prints a line a second, and writes a plot. Exit status 0
 when setpoint_node reports the final set-point reached, 1 on timeout, 2 on a bad option or file.
+The timeout counts control time, the mission's timer periods that ran (a busy machine that runs
+fewer of them a second slows the run, it does not fail it), bounded by HANG_FACTOR x in wall time.
 With --bag DIR a recorder process (record/live.py) writes every topic into a bag, as `ros2 bag
 record` would; the mission starts once it listens.
 """
@@ -57,6 +59,7 @@ LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CONTROLLER_STATUS = "setpoint_node: controller"
 RECORDER_EXIT = 10.0  # s for the bag recorder process to close its bag
+HANG_FACTOR = 20  # a run gives up after HANG_FACTOR x --timeout in wall time, whatever ran
 XY_TOLERANCE = 0.05  # m, setpoint_node's default goal_tolerance_xy
 
 
@@ -81,7 +84,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--bag", type=Path, metavar="DIR",
                    help="record the run's topics as a ROS 2 bag (MCAP) into the new directory DIR")
     p.add_argument("--timeout", type=float, default=None,
-                   help="give up after this long (s; default 180, 600 for --mission port)")
+                   help="give up after this much control time (s, timer periods that ran; default "
+                        f"180, 600 for --mission port; at most {HANG_FACTOR}x as long in wall time)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else random in 100-199)")
     return p
@@ -106,6 +110,7 @@ class Mission(Node):
         self.message = "no diagnostics yet"
         self.wheels, self.leg_cmd = np.zeros(4), None
         self.start: float | None = None
+        self.ticks = 0  # timer periods that ran: control time ticks * dt
         self.reached_at: float | None = None
         self._sent: np.ndarray | None = None
         self._next_print = 0.0
@@ -157,7 +162,12 @@ class Mission(Node):
         last = len(self.scenario.setpoints) - 1
         return self.schedule.index == last and is_reached(q, self.scenario.setpoints[last].q)
 
+    @property
+    def control_time(self) -> float:
+        return self.ticks * self.params.dt
+
     def _on_timer(self) -> None:
+        self.ticks += 1
         now = time.monotonic()
         if self.start is None:
             if not self.ready:
@@ -267,8 +277,8 @@ def run(scenario: Scenario, model: RobotModel, params: ControllerParams, domain_
         nodes.append(mission)
         for node in nodes:
             executor.add_node(node)
-        deadline = time.monotonic() + timeout
-        while (mission.reached_at is None and time.monotonic() < deadline
+        hang = time.monotonic() + HANG_FACTOR * timeout
+        while (mission.reached_at is None and mission.control_time < timeout and time.monotonic() < hang
                and (recorder is None or recorder.poll() is None)):
             executor.spin_once(timeout_sec=0.1)
         return mission
@@ -317,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         print("mirrax-demo: interrupted", file=sys.stderr)
         return 130
     if not mission.samples:
-        print(f"mirrax-demo: error: the nodes were not ready within {args.timeout:g} s "
+        print(f"mirrax-demo: error: the nodes were not ready within {args.timeout:g} s of control time "
               f"(setpoint_node: {mission.message})", file=sys.stderr)
         return 1
     result = mission.result()
@@ -328,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.bag is not None:
         print(f"mirrax-demo: bag written to {args.bag} (mirrax-replay {args.bag})")
     if not summary["reached"]:
-        print(f"mirrax-demo: error: final set-point not reached within {args.timeout:g} s "
+        print(f"mirrax-demo: error: final set-point not reached within {args.timeout:g} s of control time "
               f"(setpoint_node: {mission.message})", file=sys.stderr)
         return 1
     clearance = summary["min_clearance"]

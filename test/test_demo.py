@@ -1,5 +1,6 @@
 """mirrax-demo end to end: the packaged narrow-gap mission over real DDS (about 40 s), and its
-failure exits. Domain ids 36-37."""
+failure exits. Domain ids 36-37. --timeout counts control time (the mission's timer periods
+that ran), so a busy machine slows the run, it does not fail it."""
 import re
 
 import numpy as np
