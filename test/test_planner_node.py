@@ -29,6 +29,8 @@ from mirrax_control.world.clearance import clearance
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MOCK_RATE, RATE = 50.0, 20.0  # Hz: the mock's poses, the control cycle
+QUEUED = 2 * qos_profile_sensor_data.depth  # poses an executor blocked meanwhile finds queued
+HANG_S = 300.0  # s, bound of the waits for what takes seconds to a minute unloaded (a hang guard)
 
 
 def start(r, obstacles, **params):
@@ -68,7 +70,7 @@ def test_a_goal_behind_a_wall_is_reached_through_the_published_plan():
         legs = r.listen(Float64MultiArray, "/setpoint_node/plan_legs", LATCHED)
         diagnostics = r.listen(DiagnosticArray, "/diagnostics")
         send(goal)
-        assert r.spin_until(lambda: setpoint.planning.navigator.state is NavState.TRACKING, 30.0)
+        assert r.spin_until(lambda: setpoint.planning.navigator.state is NavState.TRACKING, HANG_S)
         assert r.spin_until(lambda: plan.last is not None and legs.last is not None, 5.0)
         path = plan.last
         assert path.header.frame_id == "odom" and len(path.poses) >= 3  # the robot, then >= 2 waypoints
@@ -77,7 +79,7 @@ def test_a_goal_behind_a_wall_is_reached_through_the_published_plan():
         assert np.allclose(np.reshape(legs.last.data, (-1, 2))[-1], goal[3:5])
         xs = np.array([p.pose.position.y for p in path.poses])
         assert np.max(np.abs(xs)) > 0.3  # around the wall, not through it
-        assert r.spin_until(lambda: setpoint.mode is Mode.REACHED, 90.0), (setpoint.mode, setpoint.detail)
+        assert r.spin_until(lambda: setpoint.mode is Mode.REACHED, HANG_S), (setpoint.mode, setpoint.detail)
         gaps = [clearance(mock.model, np.array(m.data), wall) for m in true_q.messages]
         assert min(gaps) >= 0.0
         statuses = [s for d in diagnostics.messages for s in d.status if s.name == "setpoint_node: controller"]
@@ -95,6 +97,8 @@ def test_the_cycle_runs_while_planning_and_unreachable_goals_are_reported():
         setpoint, mock, true_q, send = start(r, ring, **{"planning.time_limit": time_limit})
         wheels = r.listen(Float64MultiArray, WHEEL_TOPIC)
         poses = r.listen(Odometry, "odom", qos_profile_sensor_data)
+        sent, publish = [], setpoint.wheel_pub.publish  # the node's own record of its commands
+        setpoint.wheel_pub.publish = lambda msg: (sent.append(msg), publish(msg))[1]
         q0 = mock.q.copy()
         # a goal inside an obstacle: refused at once, the robot holds still
         send(inside_obstacle)
@@ -107,18 +111,21 @@ def test_the_cycle_runs_while_planning_and_unreachable_goals_are_reported():
         send(np.array([2.5, 0.0, 0.0, 0.0, 0.0]))
         assert r.spin_until(lambda: setpoint.mode is Mode.PLANNING, 5.0)
         cycles, n_wheels, n_poses = setpoint.cycles_by.copy(), len(wheels.messages), len(poses.messages)
+        n_sent = len(sent)
         assert r.spin_until(lambda: setpoint.planning.navigator.state is NavState.NO_PLAN, 4 * time_limit + 10)
         ran = {k: setpoint.cycles_by[k] - cycles[k] for k in cycles}
-        commands, arrived = len(wheels.messages) - n_wheels, len(poses.messages) - n_poses
-        # poses kept arriving through the search (at least 40 % of MOCK_RATE: a busy machine;
-        # a search on this thread would stop them for time_limit), and they ran a cycle each
-        # period: arrived * RATE / MOCK_RATE cycles, less 20 % for the jitter of a loaded
-        # machine (a pose that comes too early for a due cycle), the watchdog filling in for a
-        # late one
+        commands, arrived = len(sent) - n_sent, len(poses.messages) - n_poses
+        # poses kept arriving through the search: more than the mock's and the listener's queues
+        # hold (a search on this thread would stop the executor for time_limit, which then finds
+        # at most those); how many more depends on the CPU the machine leaves the mock, not counted
+        # here. They ran a cycle each period: arrived * RATE / MOCK_RATE cycles, less 20 % for the
+        # jitter of a loaded machine (a pose that comes too early for a due cycle), the watchdog
+        # filling in for a late one
         cycles_run = ran["input"] + ran["timer"]
-        assert arrived >= 0.4 * time_limit * MOCK_RATE, arrived
+        assert arrived > QUEUED, arrived
         assert cycles_run >= 0.8 * arrived * RATE / MOCK_RATE - 2, (ran, arrived)
-        assert commands >= cycles_run - 1  # each cycle published its command (the last one's may be in flight)
+        assert commands >= cycles_run  # each cycle published its command
+        assert len(wheels.messages) > n_wheels  # and they came over DDS (KEEP_LAST 1: not each)
         assert np.max(np.abs(mock.q - q0)) < 1e-6  # it held still while refused and planning
         assert "no plan found" in setpoint.planning.navigator.message
         # no plan: the direct set-point, whose controller keeps the robot outside the ring
