@@ -3,7 +3,9 @@
 Decision variable v = q_dot (5,) and u = A(q) v (see constraints/__init__.py): the objective
 ||A^+ u + eta q~||^2 + lambda ||u||^2 of Eq. (4) becomes ||v + eta q~||^2 + lambda ||A v||^2,
 i.e. 0.5 v'Pv + q'v with P = I + lambda A'A and q = eta q~ (halved), where q~ = q - q_d (Eq. 3)
-with its theta component wrapped to (-pi, pi]. The solver is chosen by `backend` (solvers.py).
+with its theta component wrapped to (-pi, pi]. With balance on, the QP's variable is x = (v, t)
+(7,), t_j >= |phi_j_dot| for the balance rows over the period, with the same v-optimum
+(constraints/balance_period.py). The solver is chosen by `backend` (solvers.py).
 """
 from __future__ import annotations
 
@@ -16,6 +18,13 @@ from typing import NamedTuple
 import numpy as np
 
 from mirrax_control.constraints import ChainedLabels, Rows, build_families
+from mirrax_control.constraints.balance_period import (
+    AUX,
+    LEG_SPEED,
+    aux_cost,
+    leg_speed_rows,
+    widen,
+)
 from mirrax_control.constraints.held import FAMILIES as HELD_FAMILIES
 from mirrax_control.constraints.held import held_rows
 from mirrax_control.constraints.port_support import PortSupport
@@ -30,12 +39,16 @@ FEASIBILITY_TOL = 1e-6  # allowed row violation of an accepted solution (relativ
 ACTIVE_TOL = 1e-5       # a row within this of a bound is reported active (relative to 1 + max |G v|)
 _EYE = np.eye(5)
 _EYE.setflags(write=False)  # the same P object every undamped step: the backend skips its update
+_EYE_AUX = aux_cost(_EYE)
+_EYE_AUX.setflags(write=False)
+_AUX_Q = np.zeros(AUX)
 _NONE = np.zeros(0)
 _NO_ROWS = Rows.empty()
 
 
 class QP(NamedTuple):
-    """min 0.5 v'Pv + q'v  s.t.  lower <= g v <= upper: the problem of one step."""
+    """min 0.5 x'Px + q'x  s.t.  lower <= g x <= upper: the problem of one step, x = v (5,) or,
+    with balance on, (v, t) (7,)."""
 
     p: np.ndarray
     q: np.ndarray
@@ -66,10 +79,12 @@ class StepStatus:
     @cached_property
     def active(self) -> tuple[str, ...]:
         """The rows at their bound (named when asked for: diagnostics, not the command); a
-        constraint of several rows (balance_period.py) named once."""
+        constraint of several rows named once; not the leg-speed rows of the auxiliary t, which
+        are at their bound at every optimum (balance_period.py)."""
         if not self.ok or not len(self.slack):
             return ()
-        return tuple(dict.fromkeys(self.labels.pick(np.flatnonzero(self.slack <= self.tolerance).tolist())))
+        picked = self.labels.pick(np.flatnonzero(self.slack <= self.tolerance).tolist())
+        return tuple(label for label in dict.fromkeys(picked) if label not in LEG_SPEED)
 
     def h_max(self, family: str) -> float:
         """Largest h of a family (-inf when it has no rows)."""
@@ -131,6 +146,7 @@ class Controller:
         self._u_lim = params.u_lim.tolist()
         self._walls = WallCollision(model, params) if params.enable_collision else None
         self._names = [family.name for family in self._families] + ["walls"] * bool(self._walls)
+        self._aux = params.enable_balance  # x = (v, t): the balance rows over the period
         self._hold = hold
         self.fallbacks = 0  # steps so far in which the backend's fallback ran (diagnostics)
 
@@ -154,13 +170,22 @@ class Controller:
             rows.append(_NO_ROWS if walls is None else self._walls.rows(
                 state, check_walls(walls) if isinstance(walls, np.ndarray) else walls))
         names = self._names
+        if self._aux:
+            rows = [r._replace(g=widen(r.g)) for r in rows]
         if self._hold > 0.0:
             rows.append(held_rows(state, [r for name, r in zip(names, rows) if name in HELD_FAMILIES],
                                   self.params.dt, self._hold))
             names = [*names, "held"]
+        if self._aux:
+            rows.append(leg_speed_rows())
+            names = [*names, "leg_speed"]
         g, lower, upper, h, labels = zip(*rows)
         p = _EYE + self.params.damping * (state.a.T @ state.a) if self.params.damping else _EYE
-        qp = QP(p=p, q=self.params.eta * configuration_error(q, q_goal), g=np.concatenate(g),
+        cost = self.params.eta * configuration_error(q, q_goal)
+        if self._aux:
+            p = _EYE_AUX if p is _EYE else aux_cost(p)
+            cost = np.concatenate((cost, _AUX_Q))
+        qp = QP(p=p, q=cost, g=np.concatenate(g),
                 lower=np.concatenate(lower), upper=np.concatenate(upper), labels=ChainedLabels(labels),
                 h=dict(zip(names, h)))
         return state, qp
@@ -179,8 +204,9 @@ class Controller:
         solve_start = time.perf_counter()
         solution = self._backend.solve(qp.p, qp.q, qp.g, qp.lower, qp.upper)
         solver_time = time.perf_counter() - solve_start
-        v = np.asarray(solution.x, dtype=float)
-        reason, slack, scale = self._check(solution, v, qp)
+        x = np.asarray(solution.x, dtype=float)
+        reason, slack, scale = self._check(solution, x, qp)
+        v = x[:5]
         self.fallbacks += solution.fallback
         if reason:
             v = np.zeros(5)
@@ -199,14 +225,14 @@ class Controller:
         return StepResult(u=u, q_dot=v, status=status, state=state)
 
     @staticmethod
-    def _check(solution: Solution, v: np.ndarray, qp: QP) -> tuple[str, np.ndarray, float]:
-        """'' when v is a usable solution, else why not; and each row's slack (>= 0 where it
-        holds) and the unit of the tolerances, 1 + max |G v|."""
+    def _check(solution: Solution, x: np.ndarray, qp: QP) -> tuple[str, np.ndarray, float]:
+        """'' when x is a usable solution, else why not; and each row's slack (>= 0 where it
+        holds) and the unit of the tolerances, 1 + max |G x|."""
         if not solution.solved:
             return f"solver: {solution.status}", _NONE, 1.0
-        if v.shape != (5,) or not math.isfinite(sum(v.tolist())):  # NaN or inf (or overflowing)
+        if x.shape != qp.q.shape or not math.isfinite(sum(x.tolist())):  # NaN or inf (or overflowing)
             return "solver: non-finite solution", _NONE, 1.0
-        gv = qp.g @ v
+        gv = qp.g @ x
         slack = np.minimum(qp.upper - gv, gv - qp.lower)
         scale = 1.0 + float(np.abs(gv).max()) if len(gv) else 1.0
         violation = -float(slack.min()) if len(gv) else 0.0

@@ -1,4 +1,5 @@
-"""QP backends for min 0.5 v'Pv + q'v s.t. lower <= G v <= upper, with v of size 5.
+"""QP backends for min 0.5 x'Px + q'x s.t. lower <= G x <= upper, with x of size 5 (v) or 7
+(v and the balance rows' auxiliary t, constraints/balance_period.py).
 
 `daqp` (default): the dense dual active-set solver DAQP, the problem passed whole each step. An
 active-set method ends on the exact optimum of its final active set, in a few tens of
@@ -7,7 +8,9 @@ iterations for 5 variables whatever the rows' conditioning; in contact it needs 
 place and warm-started every step; unused rows get infinite bounds. ADMM converges slowly where
 the robot rests against obstacles (the optimum v ~ 0 at a vertex of a few rows with multipliers
 of 30-300): OSQP is therefore bounded by OSQP_TIME_LIMIT and max_iter, and a step it does not
-solve exactly goes to DAQP (the fallback).
+solve exactly goes to DAQP (the fallback). "Solved" with a failed polish is not exact: ADMM's
+iterate meets eps_abs 1e-7 in its residuals only, and with multipliers of 30-300 its command
+was up to 7e-5 off the optimum in the contact bench (the polished ones 1e-12 off).
 Each backend reports which solver's answer it returns and whether the fallback ran.
 """
 from __future__ import annotations
@@ -33,15 +36,16 @@ SETTINGS = {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": Tru
 RETRY_SETTINGS = {**SETTINGS, "adaptive_rho": False, "max_iter": 20000, "warm_starting": False,
                   "time_limit": 0.02}
 DAQP_ITER_LIMIT = 1000  # contact QPs need at most ~25; a bound on the time, not a tolerance
-# DAQP accepts a row violated by its primal tolerance (default 1e-6). The balance rows held over
-# the period (constraints/balance_period.py) are four nearly parallel rows, so a 1e-6 slack in
-# them moved a leg rate by 5e-4 rad/s (u 2.5e-3 off OSQP's exact answer): 1e-9 keeps it exact.
+# DAQP accepts a row violated by its primal tolerance (default 1e-6). With the default, DAQP's
+# commands were 2.5e-3 off OSQP's exact ones when the balance rows over the period were four
+# nearly parallel sign rows each, and still 1.7e-6 off on x = (v, t) (balance_period.py; the
+# issue's bound is 1e-6, test_contact): 1e-9 keeps them exact.
 DAQP_PRIMAL_TOL = 1e-9
 DAQP_OPTIMAL = (1, 2)    # exitflags of an optimum (2: soft constraints, unused here)
 DAQP_AT_LIMIT = -4       # exitflag at the iteration limit
 BACKENDS = ("daqp", "osqp")
-_N = 5
 _AT_LIMIT = (osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED)
+POLISH_FAILED = -1  # OSQP's info.status_polish: 1 polished, 0 not needed (no row active), -1 failed
 
 
 def _csc_upper_index(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +55,7 @@ def _csc_upper_index(n: int) -> tuple[np.ndarray, np.ndarray]:
     return rows[order], cols[order]
 
 
-P_INDEX = _csc_upper_index(_N)
+P_INDEX = {n: _csc_upper_index(n) for n in (5, 7)}  # by the size of x
 
 
 class Solution(NamedTuple):
@@ -71,16 +75,19 @@ class Backend(Protocol):
 
 
 class FixedOsqp:
-    """One OSQP object with `capacity` dense rows, its update buffers and its warm start."""
+    """One OSQP object with `capacity` dense rows on x of P's size, its update buffers and its
+    warm start."""
 
     def __init__(self, capacity: int, p: np.ndarray, settings: dict[str, Any]) -> None:
         self.capacity = capacity
         self.solver = osqp.OSQP()
+        n = len(p)
+        self._p_index = P_INDEX[n]
         # Dense patterns (an entry of P or A that is 0 now may not be later), values by update.
-        self.solver.setup(sp.triu(sp.csc_matrix(np.ones((_N, _N))), format="csc"), np.zeros(_N),
-                          sp.csc_matrix(np.ones((capacity, _N))), np.full(capacity, -INF),
+        self.solver.setup(sp.triu(sp.csc_matrix(np.ones((n, n))), format="csc"), np.zeros(n),
+                          sp.csc_matrix(np.ones((capacity, n))), np.full(capacity, -INF),
                           np.full(capacity, INF), **settings)
-        self.a = np.zeros((_N, capacity))  # A^T, so that ravel() is A in column-major order
+        self.a = np.zeros((n, capacity))  # A^T, so that ravel() is A in column-major order
         self.lower = np.full(capacity, -INF)
         self.upper = np.full(capacity, INF)
         self.rows = 0  # rows of the last problem; those beyond are free (zero, infinite bounds)
@@ -92,7 +99,7 @@ class FixedOsqp:
         identity, the same object every step) is kept by reference and never compared."""
         if self.p is not None and (p is self.p or np.array_equal(p, self.p)):
             return
-        self.solver.update(Px=p[P_INDEX])
+        self.solver.update(Px=p[self._p_index])
         self.p = p if not p.flags.writeable else p.copy()
 
     def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
@@ -143,15 +150,17 @@ def _cold_osqp(p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray,
 
 
 class OsqpBackend:
-    """OSQP objects by capacity (powers of two from MIN_CAPACITY rows): a problem goes to the
-    smallest that holds it, since an OSQP iteration costs in proportion to the padded rows.
-    A step OSQP does not solve to its tolerance within its limits (also "solved inaccurate")
-    goes to DAQP when `fallback`; OSQP is then warm-started from DAQP's answer."""
+    """OSQP objects by capacity (powers of two from MIN_CAPACITY rows) and size of x: a problem
+    goes to the smallest that holds it, since an OSQP iteration costs in proportion to the padded
+    rows.
+    A step OSQP does not solve exactly within its limits (also "solved inaccurate", and "solved"
+    with a failed polish) goes to DAQP when `fallback`; OSQP is then warm-started from DAQP's
+    answer."""
 
     MIN_CAPACITY = 16
 
     def __init__(self, fallback: bool = True, settings: dict[str, Any] | None = None) -> None:
-        self._fixed: dict[int, FixedOsqp] = {}
+        self._fixed: dict[tuple[int, int], FixedOsqp] = {}
         self.capacity = 0  # of the last solve
         self.fallback = fallback
         self.settings = SETTINGS if settings is None else {**SETTINGS, **settings}
@@ -161,10 +170,10 @@ class OsqpBackend:
         return max(cls.MIN_CAPACITY, 1 << max(rows - 1, 0).bit_length())
 
     def _for_rows(self, m: int, p: np.ndarray) -> FixedOsqp:
-        capacity = self.capacity_for(m)
-        fixed = self._fixed.get(capacity)
+        key = (self.capacity_for(m), len(p))
+        fixed = self._fixed.get(key)
         if fixed is None:
-            fixed = self._fixed[capacity] = FixedOsqp(capacity, p, self.settings)
+            fixed = self._fixed[key] = FixedOsqp(key[0], p, self.settings)
         return fixed
 
     def solve(self, p: np.ndarray, q: np.ndarray, g: np.ndarray, lower: np.ndarray,
@@ -184,7 +193,8 @@ class OsqpBackend:
         info = result.info
         iterations, solve_time = int(info.iter), float(info.solve_time)
         at_limit = info.status_val in _AT_LIMIT
-        if info.status_val == osqp.SolverStatus.OSQP_SOLVED or not self.fallback:
+        exact = info.status_val == osqp.SolverStatus.OSQP_SOLVED and info.status_polish != POLISH_FAILED
+        if exact or not self.fallback:
             solved = info.status_val in (osqp.SolverStatus.OSQP_SOLVED,
                                          osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
             return Solution(result.x, solved, info.status, iterations, solve_time, "osqp", False,

@@ -153,8 +153,8 @@ def support_line_rows(params: ControllerParams, q: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int]]:
     """The support_line rows by the README's rule: the wheel nearest x_b (ties: the smaller h),
     on the CoM's side; and the wheels within one control step of becoming nearest, with the side
-    flipped for a wheel across x_b, whose rows only keep their h from growing; each row as its four
-    pieces over the period (over_period_by_hand). Coefficients on q_dot (4k, 5) from central
+    flipped for a wheel across x_b, whose rows only keep their h from growing; each row over the
+    period (over_period_by_hand). Coefficients on (q_dot, t) (k, 7) from central
     differences of support_line_h, upper bounds, h, and the k wheel indices."""
     phi, d_b, eta = q[3:5], params.balance_margin, params.eta_balance
     y = wheel_centres(phi)[:, 1]
@@ -184,7 +184,7 @@ def support_polygon_rows(params: ControllerParams, q: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One row per facet of scipy's hull of the wheel centres: h = d_b - (CoM's distance inside),
     J_e q_dot <= -eta_b h_e (Eq. 20), gradients by central differences with the facet held; each
-    row as its four pieces over the period (over_period_by_hand)."""
+    row over the period (over_period_by_hand)."""
     def facet_h(phi: np.ndarray, a: int, b: int, inside: np.ndarray) -> float:
         p, c = wheel_centres(phi), com(phi)
         t = p[b] - p[a]
@@ -213,13 +213,18 @@ def second_diff(f: Callable[[float], float], x: float, eps: float = 1e-4) -> flo
 
 def over_period_by_hand(g: np.ndarray, upper: np.ndarray, h: np.ndarray, curv: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """constraints/balance_period.py: each row J w + 1/2 sum_j k_j |w_j| <= upper as the four
-    rows of the sign pairs (+,+), (+,-), (-,+), (-,-) on the leg columns."""
-    out = []
-    for row, k in zip(g, curv):
-        for s1, s2 in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
-            out.append(row + np.r_[0.0, 0.0, 0.0, 0.5 * s1 * k[0], 0.5 * s2 * k[1]])
-    return np.array(out).reshape(-1, 5), np.repeat(upper, 4), np.repeat(h, 4)
+    """constraints/balance_period.py: each row J w + 1/2 sum_j k_j |w_j| <= upper as one row on
+    x = (q_dot, t), t_j >= |w_j|: J on q_dot, 1/2 k_j on t_j."""
+    return np.array([np.r_[row, 0.5 * k[0], 0.5 * k[1]] for row, k in zip(g, curv)]).reshape(-1, 7), upper, h
+
+
+def sign_rows_by_hand(g: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows J w + 1/2 k.t <= upper on (q_dot, t) (k, 7) without t: J w + 1/2 sum_j k_j |w_j| <=
+    upper as the four rows J + 1/2 (s_1 k_1, s_2 k_2) on q_dot (4k, 5), one per sign pair (max_s
+    s.x = |x|): the same set of q_dot."""
+    out = [row[:5] + np.r_[0.0, 0.0, 0.0, s1 * row[5], s2 * row[6]]
+           for row in g for s1, s2 in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
+    return np.array(out).reshape(-1, 5), np.repeat(upper, 4)
 
 
 def facet_curvature_by_hand(params: ControllerParams, phi: np.ndarray, a: int, b: int) -> list[float]:
@@ -246,8 +251,9 @@ def paper_qp(model: RobotModel, params: ControllerParams, q: np.ndarray, q_goal:
              obstacles: np.ndarray) -> np.ndarray:
     """u of the paper's 6-variable QP, Eq. (4): min ||A^+ u + eta q~||^2 + lambda ||u||^2
     s.t. (I - A A^+) u = 0 (Eq. 7), -u_lim <= u <= u_lim (Eq. 9), the joint rows B u of Eq. (13),
-    and the collision (Eq. 18) and balance (Eq. 20) rows built here by hand, on u through A^+.
-    A is derived here too (actuation_by_differences); nothing of constraints/ is used."""
+    and the collision (Eq. 18) and balance (Eq. 20) rows built here by hand, on u through A^+,
+    the balance rows over the period as their four sign rows (sign_rows_by_hand), not with the
+    controller's auxiliary t. A is derived here too (actuation_by_differences); nothing of constraints/ is used."""
     a = actuation_by_differences(q)
     a_pinv = np.linalg.pinv(a)
     err = q - q_goal
@@ -277,7 +283,7 @@ def paper_qp(model: RobotModel, params: ControllerParams, q: np.ndarray, q_goal:
         one_sided.append(collision_rows(params, q, obstacles)[:2])
     if params.enable_balance:
         line = params.balance_model == "support_line"
-        one_sided.append((support_line_rows if line else support_polygon_rows)(params, q)[:2])
+        one_sided.append(sign_rows_by_hand(*(support_line_rows if line else support_polygon_rows)(params, q)[:2]))
     for g_v, upper in one_sided:
         rows.append(g_v @ a_pinv)
         lo.append(np.full(len(upper), -1e30))

@@ -47,7 +47,7 @@ def test_every_leg_rate_the_rows_allow_keeps_balance_at_the_next_sample(model_na
             continue
         rows = balance.rows(kin.evaluate(MODEL, q), NO_OBSTACLES)
         v = np.r_[0.0, 0.0, 0.0, rng.uniform(-1.0, 1.0, 2) * params.u_lim[4:]]
-        gv = rows.g @ v
+        gv = rows.g @ np.r_[v, np.abs(v[3:5])]  # on x = (v, t), t = |phi_dot|: scaled with v
         scale = min([1.0, *(ub / a for a, ub in zip(gv, rows.upper) if a > ub)])
         cut += scale < 1.0
         worst = max(worst, hand_h(model_name, q + params.dt * scale * v) - shrink * h)
@@ -71,3 +71,45 @@ def test_sliding_along_the_polygon_boundary_never_crosses_it() -> None:
         worst = max(worst, hand_h("support_polygon", q))
     assert worst <= 1e-12, f"h_b reached {worst:.3g} m"
     assert np.degrees(q[3]) > FOLD + 5.0 and np.degrees(q[4]) > -FOLD + 5.0  # it did slide
+
+
+@pytest.mark.parametrize("model_name", MODELS)
+def test_held_balance_rows_are_the_rows_at_the_average_rate_of_the_hold(model_name: str) -> None:
+    # constraints/held.py over ROS: the legs stop after dt, so over the longest hold the average
+    # leg rate is dt / (dt + hold) phi_dot and the base's (dt v_b + hold (A_b^+ A_w v)_b) / (dt +
+    # hold). Each held balance row at x = (v, |phi_dot|) must be the balance row at that average
+    # rate, x_avg = (w, |w_phi|): J_b w + 1/2 k |w_phi| (the period's term with the average rate).
+    params = PARAMS.replace(balance_model=model_name)
+    hold = 0.2
+    c = params.dt / (params.dt + hold)
+    rng = np.random.default_rng(72)
+    controller = Controller(MODEL, params, hold=hold)
+    checked = 0
+    for _ in range(40):
+        q = random_q(rng)
+        state, qp = controller.assemble(q, q)
+        labels = list(qp.labels)
+        own = [k for k, name in enumerate(labels) if name.startswith("balance")]
+        held = [k for k, name in enumerate(labels) if name.startswith("held:balance")]
+        assert len(own) == len(held) > 0 and [labels[k] for k in held] == ["held:" + labels[k] for k in own]
+        wheels = state.a[:4]
+        for v in rng.uniform(-1.0, 1.0, (5, 5)):
+            w = c * v
+            w[:3] += (1.0 - c) * np.linalg.lstsq(wheels[:, :3], wheels @ v, rcond=None)[0]
+            at_average = qp.g[own] @ np.r_[w, np.abs(w[3:5])]
+            np.testing.assert_allclose(qp.g[held] @ np.r_[v, np.abs(v[3:5])], at_average, atol=1e-12)
+            np.testing.assert_array_equal(qp.upper[held], qp.upper[own])
+            checked += 1
+    assert checked == 200
+
+
+def test_the_auxiliary_rows_are_at_their_bound_but_never_reported_active() -> None:
+    # t_j = |phi_j_dot| at every optimum (balance_period.aux_cost): a leg-speed row of each leg
+    # is at its bound, but /diagnostics' `active` names the paper's constraints only.
+    params = PARAMS.replace(balance_model="support_polygon")
+    r = Controller(MODEL, params).step(q_of(FOLD, -FOLD), q_of(120.0, -40.0))
+    assert r.status.ok and abs(r.q_dot[3]) > 0.01 and abs(r.q_dot[4]) > 0.01
+    at_bound = [name for name, slack in zip(r.status.labels, r.status.slack) if slack <= r.status.tolerance]
+    assert {"leg_speed:phi1+", "leg_speed:phi1-"} & set(at_bound) and {"leg_speed:phi2+", "leg_speed:phi2-"} & set(at_bound)
+    assert any(name.startswith("balance") for name in r.status.active)
+    assert not any(name.startswith("leg_speed") for name in r.status.active)

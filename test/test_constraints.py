@@ -221,7 +221,7 @@ def test_balance_rows_against_hand_built_rows(phi: tuple[float, float],
     params = PARAMS.replace(balance_model="support_line", eta_balance=1.7, u_lim=u_lim)
     r = family("balance", balance_model="support_line", eta_balance=1.7, u_lim=u_lim).rows(s, NO_OBSTACLES)
     g, upper, h, wheels = support_line_rows(params, q)
-    assert list(r.labels) == [f"balance:support_line:W{w + 1}" for w in wheels for _ in range(4)]
+    assert list(r.labels) == [f"balance:support_line:W{w + 1}" for w in wheels]
     np.testing.assert_allclose(r.g, g, atol=1e-8)
     np.testing.assert_allclose(r.upper, upper, atol=1e-12)
     np.testing.assert_allclose(r.h, h, atol=1e-12)

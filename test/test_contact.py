@@ -64,30 +64,44 @@ def test_osqp_alone_fails_against_the_wall_and_its_fallback_saves_every_step(set
     assert backed.contact_steps > backed.steps // 2
 
 
-def test_osqp_answers_equal_the_default_to_1e6_in_contact(setup):
-    """Along the default's closed loop through each contact kind, OSQP (warm-started, no
-    fallback) on the same inputs: where it reports solved, its command is DAQP's to 1e-6."""
+# OSQP bounded by its iteration limit only (SETTINGS' max_iter), not by wall-clock time: its warm
+# start sequence, and so which steps it answers itself, is then the same on a busy machine as on
+# an idle one.
+NO_TIME_LIMIT = {"time_limit": 1e10}
+# The issue's bound. Both answers are exact optima of their final active set: DAQP's to its primal
+# tolerance 1e-9 (solvers.DAQP_PRIMAL_TOL) on rows of norm ~1, through P's smallest eigenvalue 0.5
+# (balance_period.aux_cost) 2e-9 in x, times |A| ~ 1 / wheel radius (20) in u: 4e-8; OSQP's own
+# answers polished (solvers.OsqpBackend: an unpolished "solved" one is only within eps_abs 1e-7 in
+# its residuals, 7e-5 in u with multipliers up to 300, and goes to DAQP).
+AGREE = 1e-6
+
+
+@pytest.mark.parametrize("balance_model", ["support_line", "support_polygon"])
+def test_osqp_commands_equal_the_default_to_1e6_in_contact(setup, balance_model):
+    """Along the default's closed loop through each contact kind, the osqp backend (warm-started,
+    no time limit) on the same inputs every fifth step: its command is DAQP's to 1e-6, on the steps
+    OSQP answers itself as on those its fallback does."""
     model, params = setup
-    compared = 0
+    params = params.replace(balance_model=balance_model)
+    own = 0
     worst = 0.0
     with quiet_solver():
         for kind in tasks.KINDS:
             scenario = tasks.generate(kind, 1, duration=30.0)
             default = Controller(model, params)
-            osqp = Controller(model, params.replace(backend="osqp"),
-                              OsqpBackend(fallback=False, settings={"time_limit": 0.05}))
+            osqp = Controller(model, params.replace(backend="osqp"), OsqpBackend(settings=NO_TIME_LIMIT))
             q, goal = scenario.start.copy(), scenario.setpoints[0].q
             for k in range(round(scenario.duration / params.dt)):
                 a = default.step(q, goal, scenario.obstacles)
                 assert a.status.ok and a.status.backend == "daqp"
-                if k % 10 == 0:
+                if k % 5 == 0:
                     b = osqp.step(q, goal, scenario.obstacles)
-                    if b.status.solver_status == "solved":
-                        compared += 1
-                        worst = max(worst, float(np.max(np.abs(a.u - b.u))))
+                    assert b.status.ok
+                    own += b.status.backend == "osqp"
+                    worst = max(worst, float(np.max(np.abs(a.u - b.u))))
                 q = q + params.dt * a.q_dot
-    assert compared >= 20
-    assert worst <= 1e-6
+    assert own >= 100  # of the 480 steps compared, OSQP answers itself (this code: 334 and 194)
+    assert worst <= AGREE, f"the osqp backend's commands {worst:.3g} off DAQP's"
 
 
 @pytest.mark.parametrize("goal", [

@@ -322,7 +322,8 @@ def test_status_tolerance_is_relative_to_the_rows_values() -> None:
     qp = Controller(MODEL, PARAMS).assemble(q, goal, obstacles)[1]
     r = Controller(MODEL, PARAMS).step(q, goal, obstacles)
     assert r.status.ok
-    assert r.status.tolerance == pytest.approx(ACTIVE_TOL * (1.0 + np.abs(qp.g @ r.q_dot).max()))
+    x = np.r_[r.q_dot, np.abs(r.q_dot[3:5])]  # t = |phi_dot| at the optimum (balance_period.aux_cost)
+    assert r.status.tolerance == pytest.approx(ACTIVE_TOL * (1.0 + np.abs(qp.g @ x).max()), rel=1e-6)
 
 
 def test_check_names_a_non_finite_or_unsolved_solution() -> None:

@@ -135,13 +135,13 @@ def test_relaxed_balance_rows_carry_the_gradient(balance_model: str) -> None:
         r, dr = sup.relaxation(kin.evaluate(MODEL, q))
         np.testing.assert_allclose(rows.h, unrelaxed.h - r, atol=1e-12)
         np.testing.assert_allclose(rows.upper[0], -params.eta_balance * (unrelaxed.h[0] - r), atol=1e-12)
-        np.testing.assert_allclose(rows.g, unrelaxed.g - dr[None], atol=1e-12)
-        # The binding row is h_b - R itself: its coefficients are d(h_b - R)/dq by differences
-        # (the mean of its four pieces over the period, constraints/balance_period.py).
+        np.testing.assert_allclose(rows.g[:, :5], unrelaxed.g[:, :5] - dr[None], atol=1e-12)
+        np.testing.assert_array_equal(rows.g[:, 5:], unrelaxed.g[:, 5:])  # 1/2 k on t: not relaxed
+        # The binding row is h_b - R itself: its coefficients on q_dot are d(h_b - R)/dq by
+        # differences (constraints/balance_period.py: the period's term is on t).
         fd = central_diff(lambda x: np.array(
             [balance_value(MODEL, params, kin.evaluate(MODEL, x)) - sup.relaxation(kin.evaluate(MODEL, x))[0]]), q)[0]
-        gradients = rows.g.reshape(-1, 4, 5).mean(axis=1)
-        np.testing.assert_allclose(gradients[int(np.argmax(rows.h[::4]))], fd, atol=1e-6)
+        np.testing.assert_allclose(rows.g[int(np.argmax(rows.h)), :5], fd, atol=1e-6)
         base_columns = max(base_columns, float(np.abs(rows.g[:, :3]).max()))
     assert base_columns > 0.01  # the rows gained x, y, theta columns where the wheel ramps in
 

@@ -223,7 +223,7 @@ def test_dense_circles_also_brake_sliding_along_the_wall():
     circles = line_of_circles(a, b, w, round(2.0 / s) + 1)
     _, qp = controller.assemble(q, goal, circles)
     rows = [k for k, name in enumerate(qp.labels) if name.startswith(f"collision:c{i}-")]
-    violation = float(np.max(qp.g[rows] @ wall.q_dot - qp.upper[rows]))
+    violation = float(np.max(qp.g[rows, :5] @ wall.q_dot - qp.upper[rows]))  # collision: 0 on t
     eta = params.eta_collision
     assert abs(v_t) > 0.01
     assert v_t**2 / eta - eta * s * s / 4 - 1e-9 <= violation <= v_t**2 / eta + 1e-9

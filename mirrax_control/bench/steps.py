@@ -24,7 +24,6 @@ from mirrax_control.bench.fields import Problem
 from mirrax_control.controller import QP, Controller
 from mirrax_control.solvers import INF, P_INDEX, SETTINGS, FixedOsqp, OsqpBackend
 
-_N = 5
 WARMUP = 20  # untimed steps before timing
 
 
@@ -66,11 +65,11 @@ class ControllerStep:
 def padded(qp: QP, capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Px, Ax (column-major, capacity rows), l, u of a QP in the fixed dense pattern."""
     m = len(qp.lower)
-    a = np.zeros((capacity, _N))
+    a = np.zeros((capacity, len(qp.p)))
     a[:m] = qp.g
     lower, upper = np.full(capacity, -INF), np.full(capacity, INF)
     lower[:m], upper[:m] = np.clip(qp.lower, -INF, INF), np.clip(qp.upper, -INF, INF)
-    return qp.p[P_INDEX], a.ravel(order="F"), lower, upper
+    return qp.p[P_INDEX[len(qp.p)]], a.ravel(order="F"), lower, upper
 
 
 class RawOsqp:
@@ -87,7 +86,7 @@ class RawOsqp:
         self._data = []
         for qp in qps:
             capacity = OsqpBackend.capacity_for(len(qp.lower))
-            if capacity not in self._solvers:  # the controller's pattern and settings
+            if capacity not in self._solvers:  # the controller's pattern and settings (one size of x)
                 self._solvers[capacity] = FixedOsqp(capacity, qp.p, SETTINGS).solver
             self._data.append((self._solvers[capacity], qp.q, *padded(qp, capacity)))
 
@@ -123,7 +122,7 @@ class Naive:
         solver.setup(sp.csc_matrix(np.triu(qp.p)), qp.q, sp.csc_matrix(qp.g),
                      np.clip(qp.lower, -INF, INF), np.clip(qp.upper, -INF, INF), **self._settings)
         result = solver.solve(raise_error=False)
-        u = state.a @ result.x
+        u = state.a @ result.x[:5]  # x = (v, t) with balance on
         return Sample({self.name: time.perf_counter() - start}, u)
 
 

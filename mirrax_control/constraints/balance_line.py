@@ -13,7 +13,7 @@ One leg each way: the nearest wheel lies on the side opposite the CoM, so h_b = 
 - |p_w,y|, which is continuous where the CoM crosses the axis; it is violated near the straight
 line. The row is J_b v <= -eta_b h_b (Eq. 20); h_b depends on phi only. In the status, the
 family's first h is h_b itself (the support wheel's). Each row is made to hold at the next sample,
-over the period's leg motion, as 4 rows (balance_period.py). Inside a port every row is relaxed
+over the period's leg motion, on x = (v, t) (balance_period.py). Inside a port every row is relaxed
 to h_b - R(q) (port_support.py), and its coefficients gain -dR/dq.
 """
 from __future__ import annotations
@@ -86,6 +86,5 @@ class SupportLine:
         # A candidate (not yet the support wheel) may have h > 0 while h_b <= 0: its row only
         # stops that h from growing, so that it never drives a balanced robot at rest.
         upper = [-eta * h[0], *(-eta * min(hi, 0.0) for hi in h[1:])]
-        g, upper, h, labels = over_period(g, np.array(upper), np.array(h),
-                                          [self._labels[w] for w in wheels], self._curvature[wheels])
-        return Rows(g, minus_inf(len(h)), upper, h, labels)
+        return Rows(over_period(g, self._curvature[wheels]), minus_inf(len(h)), np.array(upper),
+                    np.array(h), [self._labels[w] for w in wheels])

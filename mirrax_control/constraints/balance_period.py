@@ -8,10 +8,15 @@ While the robot slides along h_b = 0 each period adds r, and the row takes back 
 h (5 % at 20 Hz), so h_b settles at r / (eta_b T) above 0 (the +1.1e-4 m of issue 10).
 
 A bound r <= 1/2 T sum_j k_j |w_j|, linear in |w_j|, makes the row exact for the sampled system:
-  J_b w + 1/2 sum_j k_j |w_j| <= -eta_b h   =>   h(next sample) <= (1 - eta_b T) h(now),
-as 4 linear rows, one for each sign pair s in {+-1}^2 (max_s s.x = |x|): J_b + 1/2 (s_1 k_1,
-s_2 k_2) on the leg columns. v = 0 still satisfies them wherever h <= 0, so a balanced robot at
-rest is never pushed; only leg motion towards (and along) the boundary is slowed. The k_j use
+  J_b w + 1/2 sum_j k_j |w_j| <= -eta_b h   =>   h(next sample) <= (1 - eta_b T) h(now).
+|w_j| enters through two auxiliary variables t = (t_1, t_2) after v in the QP's variable
+x = (v, t) (7,): the LEG_SPEED rows t_j >= +-w_j (one pair per leg, shared by every balance
+constraint) and ONE row per balance constraint, J_b w + 1/2 k.t <= -eta_b h. Its projection onto
+v is the same set as the 4 sign rows J_b + 1/2 (s_1 k_1, s_2 k_2), s in {+-1}^2, without their
+near-parallel rows (OSQP's answers were 7.2e-5 off on them, DAQP needed a 1e-9 primal tolerance).
+The cost on t (aux_cost) leaves the v-optimum exactly as it was. v = 0 (t = 0) still satisfies
+the rows wherever h <= 0, so a balanced robot at rest is never pushed; only leg motion towards
+(and along) the boundary is slowed. The k_j use
 |w_j| <= X_j / T, X_j = T u_lim(phi_j) (the rate rows), through x_j x_i <= x_j X_i, x = T |w|:
 - support line (balance_line.py): h = d_b - sigma (c_y - y_i) with every mass at l cos(phi_j)
   in y, so h = const + sum_j a_ij cos(phi_j), a_ij = sigma (l_i [j = leg of wheel i] - mu_j),
@@ -28,16 +33,54 @@ is not bounded here, nor is anything with enable_rate_limits off (the legs are t
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
+from mirrax_control.constraints import Rows, minus_inf
 from mirrax_control.kinematics import KinematicState
 from mirrax_control.model import RobotModel
 from mirrax_control.params import ControllerParams
 
-SIGNS = np.array(((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)))
-PIECES = len(SIGNS)  # rows per balance constraint
+AUX = 2                  # the auxiliary variables t_j >= |phi_j_dot|, after v (5,)
+AUX_WEIGHT = 0.5         # eps of aux_cost, in (0, 1)
+LEG_SPEED = ("leg_speed:phi1+", "leg_speed:phi2+", "leg_speed:phi1-", "leg_speed:phi2-")
+_LEG_SPEED_G = np.zeros((4, 5 + AUX))
+_LEG_SPEED_G[[0, 1, 2, 3], [3, 4, 3, 4]] = (1.0, 1.0, -1.0, -1.0)  # +-phi_j_dot - t_j <= 0
+_LEG_SPEED_G[[0, 1, 2, 3], [5, 6, 5, 6]] = -1.0
+_LEG_SPEED_G.setflags(write=False)
+_ZERO4 = np.zeros(4)
+_ZERO4.setflags(write=False)
+_NAN4 = np.full(4, np.nan)
+_NAN4.setflags(write=False)
+
+
+def aux_cost(p: np.ndarray) -> np.ndarray:
+    """P (5, 5) of the cost in v as the (7, 7) cost in x = (v, t): P - eps E on the legs and eps I
+    on t (E: ones at the leg diagonal). For a fixed v the cheapest feasible t is t_j = |phi_j_dot|
+    (0.5 eps t_j^2 grows with t_j >= |phi_j_dot|, and a smaller t only loosens the balance rows),
+    where the cost is 0.5 v'Pv - 0.5 eps |phi_dot|^2 + 0.5 eps |phi_dot|^2 = 0.5 v'Pv: the v-optimum
+    is the one without t, exactly, and t's is unique. P = I + lambda A'A >= I, so P - eps E >= (1 -
+    eps) I: positive definite for eps < 1, as DAQP needs; eps = 0.5 keeps both blocks' eigenvalues
+    >= 0.5 (no small pivot, unlike a negligible cost on t)."""
+    out = np.zeros((5 + AUX, 5 + AUX))
+    out[:5, :5] = p
+    out[3, 3] -= AUX_WEIGHT
+    out[4, 4] -= AUX_WEIGHT
+    out[5, 5] = out[6, 6] = AUX_WEIGHT
+    return out
+
+
+def leg_speed_rows() -> Rows:
+    """The rows +-phi_j_dot - t_j <= 0 on x (h: NaN, plain bounds), the same every step."""
+    return Rows(_LEG_SPEED_G, minus_inf(4), _ZERO4, _NAN4, LEG_SPEED)
+
+
+def widen(g: np.ndarray) -> np.ndarray:
+    """Rows on v (m, 5) as rows on x = (v, t) (m, 7), zero on t; rows on x as they are."""
+    if g.shape[1] == 5 + AUX:
+        return g
+    out = np.zeros((len(g), 5 + AUX))
+    out[:, :5] = g
+    return out
 
 
 def leg_reach(params: ControllerParams) -> np.ndarray:
@@ -80,11 +123,6 @@ class PolygonCurvature:
         return 0.5 * total
 
 
-def over_period(g: np.ndarray, upper: np.ndarray, h: np.ndarray, labels: Sequence[str],
-                curvature: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
-    """Each row g v <= upper with its k (m, 2) as its PIECES rows g + 1/2 (s_1 k_1, s_2 k_2) on the
-    leg columns; upper, h and the label repeated (the pieces are one constraint)."""
-    rows = np.repeat(g, PIECES, axis=0)
-    rows[:, 3:5] += 0.5 * (SIGNS[None] * curvature[:, None, :]).reshape(-1, 2)
-    return (rows, np.repeat(upper, PIECES), np.repeat(h, PIECES),
-            tuple(label for label in labels for _ in range(PIECES)))
+def over_period(g: np.ndarray, curvature: np.ndarray) -> np.ndarray:
+    """Each row g v <= upper (m, 5) with its k (m, 2) as the row on x = (v, t), [g, 1/2 k] (m, 7)."""
+    return np.concatenate((g, 0.5 * curvature), axis=1)

@@ -6,7 +6,7 @@ the margin minus the CoM c's distance inside that edge, and J_e v <= -eta_b h_e 
 The hull is rebuilt at every q (monotone chain), so a wheel that falls inside the triangle of the
 other three drops out; when all wheels are collinear the hull is one segment with both
 orientations, and h = d_b + |distance| > 0: unbalanced. Each row is made to hold at the next
-sample, over the period's leg motion, as 4 rows (balance_period.py). Inside a port every row is
+sample, over the period's leg motion, on x = (v, t) (balance_period.py). Inside a port every row is
 relaxed to h_e - R(q) (port_support.py), and its coefficients gain -dR/dq.
 """
 from __future__ import annotations
@@ -84,6 +84,5 @@ class SupportPolygon:
         g[:, 3:5] = grad
         if self._support is not None:
             h, g = self._support.apply(state, h, g)
-        g, upper, h, labels = over_period(g, -self._eta * h, h, labels,
-                                          self._curvature(state, a, b))
-        return Rows(g, minus_inf(len(h)), upper, h, labels)
+        return Rows(over_period(g, self._curvature(state, a, b)), minus_inf(len(h)), -self._eta * h,
+                    h, labels)

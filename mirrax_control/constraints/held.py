@@ -15,7 +15,7 @@ ends it (the wheels stop) at T = dt + hold at the latest. Each safety row lower 
 the longest hold, w = (dt v + hold M v) / (dt + hold): both ends of the hold are then safe, and
 so, to first order, is every hold in between. (Requiring M v itself to be safe deadlocks a leg
 motion against a wall, as in a port's tube.) A leg-only row (balance: h_b depends on phi alone)
-gives G M = 0.
+gives G M = 0; on x = (v, t) the t columns are scaled as the legs' (hold_average).
 """
 from __future__ import annotations
 
@@ -50,10 +50,13 @@ def held_rate_map(state: KinematicState) -> np.ndarray:
     return m
 
 
-def hold_average(state: KinematicState, dt: float, hold: float) -> np.ndarray:
+def hold_average(state: KinematicState, dt: float, hold: float, n: int = 5) -> np.ndarray:
     """(dt I + hold M) / (dt + hold) (5, 5): the average rate over a command held `hold` s past
-    its period dt."""
-    return (dt * np.eye(5) + hold * held_rate_map(state)) / (dt + hold)
+    its period dt; n = 7: on x = (v, t) (balance_period.py), whose t_j >= |phi_j_dot| become
+    dt / (dt + hold) t_j >= |average phi_j_dot| (the legs stop after dt)."""
+    average = np.eye(n) * (dt / (dt + hold))
+    average[:5, :5] += hold * held_rate_map(state) / (dt + hold)
+    return average
 
 
 def held_rows(state: KinematicState, rows: Sequence[Rows], dt: float, hold: float) -> Rows:
@@ -65,4 +68,5 @@ def held_rows(state: KinematicState, rows: Sequence[Rows], dt: float, hold: floa
                                   for k, part in enumerate(zip(*rows)))
     if not len(g):
         return Rows.empty()
-    return Rows(g @ hold_average(state, dt, hold), lower, upper, h, HeldLabels(ChainedLabels(labels)))
+    return Rows(g @ hold_average(state, dt, hold, g.shape[1]), lower, upper, h,
+                HeldLabels(ChainedLabels(labels)))
