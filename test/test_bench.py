@@ -1,9 +1,11 @@
 """mirrax-bench on tiny sizes: the JSON it writes, daqp against OSQP, the fields it times and the
 ROS loop's statistics. No timing assertions."""
 import json
+import mmap
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
 from mirrax_control.bench import cli, contact, fields, ros_loop, timing
 from mirrax_control.constraints import balance_value
@@ -45,7 +47,8 @@ def test_bench_json(tmp_path, monkeypatch, capsys):
 
 
 CONTACT_KEYS = {"median_ms", "p99_ms", "max_ms", "cpu_p99_ms", "cpu_max_ms", "steps", "at_limit_share",
-                "fallbacks", "failed_steps", "violations", "max_abs_du_vs_daqp", "contact_share"}
+                "fallbacks", "failed_steps", "violations", "max_abs_du_vs_daqp", "contact_share",
+                "preempted", "faulting", "slowest", "max_calm_ms", "cpu_max_calm_ms"}
 
 
 def test_contact_json_every_backend_side_by_side(tmp_path, monkeypatch, capsys):
@@ -64,6 +67,29 @@ def test_contact_json_every_backend_side_by_side(tmp_path, monkeypatch, capsys):
     assert report["contact"]["settings"]["runs"] == 3 and report["contact"]["settings"]["osqp_runs"] == 2
     text = capsys.readouterr().out
     assert "osqp_alone" in text and "machine:" in text
+
+
+def test_contact_tells_preempted_and_faulting_steps_from_the_rest():
+    """Every step counts in the statistics; the slowest is reported with its CPU time, switches,
+    run-queue wait and faults, and the slowest step neither preempted nor faulting apart."""
+    tally = contact.Tally(seconds=[1e-3, 30e-3, 2e-3, 5e-3, 4e-3], cpu=[1e-3, 1e-3, 2e-3, 1e-3, 4e-3],
+                          switches=[0, 1, 0, 0, 0], waits=[0.0, 29e-3, 0.0, 0.0, 0.0], faults=[0, 0, 3, 0, 0])
+    report = tally.report()
+    assert report["max_ms"] == pytest.approx(30.0) and report["cpu_max_ms"] == pytest.approx(4.0)
+    assert report["preempted"] == 1 and report["faulting"] == 1
+    assert report["slowest"] == pytest.approx({"wall_ms": 30.0, "cpu_ms": 1.0, "switches": 1, "wait_ms": 29.0,
+                                               "faults": 0, "cpu_slowest_faults": 0})
+    assert report["max_calm_ms"] == pytest.approx(5.0) and report["cpu_max_calm_ms"] == pytest.approx(4.0)
+    # the counters are the thread's own: touching 8 MiB of fresh memory faults its pages in
+    counters = contact.ThreadCounters()
+    fresh = mmap.mmap(-1, 8 << 20)
+    _, _, before = counters()
+    for offset in range(0, 8 << 20, mmap.PAGESIZE):
+        fresh[offset] = 1
+    _, _, after = counters()
+    fresh.close()
+    counters.close()
+    assert after - before >= 4  # one a page (2048), or one a 2 MiB page at the least
 
 
 def test_contact_counts_violations_and_failures():
@@ -142,3 +168,24 @@ def test_world_bench_json(tmp_path, monkeypatch, capsys):
     assert report["map"]["runs"] * 3 < report["map"]["cells_occupied"]
     assert report["map"]["min_clearance_to_map"] > 0.0 and report["loop"]["scan_conversion"]["n"] == 12
     assert "segment_osqp" in capsys.readouterr().out
+
+
+def test_jitter_repeats_one_identical_step():
+    """bench/jitter.py: the same QP every call (one DAQP iteration count), every call counted."""
+    from mirrax_control.bench import jitter
+
+    report = jitter.repeat_step(30)
+    assert report["steps"] == 30 and len(report["iterations"]) == 1 and report["iterations"][0] > 0
+    assert report["wall"]["n"] == report["cpu"]["n"] == 30
+    assert 0 <= report["preempted"] <= 30 and 0 <= report["faulting"] <= 30
+    assert len(report["slowest"]) == len(report["slowest_cpu"]) == 3
+    assert report["slowest"][0]["wall_ms"] == pytest.approx(report["wall"]["max_ms"])
+    assert "identical contact steps" in jitter.format_report(report)
+
+
+def test_jitter_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "j.json"
+    assert cli.main(["--jitter", "20", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["steps"] == 20 and {"nproc", "cpu"} <= set(report["machine"])
+    assert "identical contact steps" in capsys.readouterr().out

@@ -186,6 +186,8 @@ def main(args: Sequence[str] | None = None) -> int:
                         f"(default {contact.FULL['osqp_runs']}, all with --quick)")
     parser.add_argument("--backends", default=",".join(contact.VARIANTS),
                         help="contact variants, comma-separated (default: all of them)")
+    parser.add_argument("--jitter", type=int, metavar="STEPS",
+                        help="instead: one contact step repeated STEPS times, timed (bench/jitter.py)")
     ns = parser.parse_args(args)
     size = QUICK if ns.quick else FULL
     contact_size = contact.QUICK if ns.quick else contact.FULL
@@ -201,6 +203,12 @@ def main(args: Sequence[str] | None = None) -> int:
 
         report = ros_loop.benchmark(ns.duration or size["duration"], ns.config)
         text = ros_loop.format_report(report)
+    elif ns.jitter:
+        from mirrax_control.bench import jitter
+
+        report = jitter.repeat_step(ns.jitter)
+        report["machine"] = machine()
+        text = jitter.format_report(report) + "\n" + machine_line(report["machine"])
     elif ns.world:
         from mirrax_control.bench import world
 

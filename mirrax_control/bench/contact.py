@@ -8,10 +8,22 @@ under both balance models; every Controller.step is timed. A variant is a backen
 the share of steps whose first solver stopped at its iteration or time limit, fallbacks, failed
 steps (the safe command), constraint violations at the samples (sim/verify.py's tolerance), and,
 where OSQP answered itself, the largest |u - u_daqp| against DAQP on the same QP.
+
+Every step's wall time is printed beside its thread CPU time (time.thread_time), and around
+every step the thread's involuntary context switches and page faults (getrusage RUSAGE_THREAD)
+and its time waiting on the run queue (/proc/thread-self/schedstat): a step is `preempted` when
+the OS took the core from it during the step (a switch, or run-queue wait). The bench is one
+thread (numpy's and scipy's OpenBLAS workers idle: the QPs are 7 x 7) and the variants run one
+after another, so the measured step competes with nothing of ours. A page fault can cost far
+more than its guest-side work on this VM (freed memory is reported to the host, and a page
+touched again is faulted in by the host while the step's CPU clock runs). Every step counts in
+the statistics, preempted, faulting or not.
 """
 from __future__ import annotations
 
 import dataclasses
+import os
+import resource
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -64,12 +76,15 @@ class Tally:
     max_du: float = 0.0
     iterations: list[int] = field(default_factory=list)
     contact_steps: int = 0       # steps within CONTACT of an obstacle
+    switches: list[int] = field(default_factory=list)  # involuntary context switches in the step
+    waits: list[float] = field(default_factory=list)   # its time on the run queue (s)
+    faults: list[int] = field(default_factory=list)    # its page faults (minor and major)
 
     def report(self) -> dict[str, Any]:
         s = timing.summary(self.seconds)
         it = np.asarray(self.iterations)
         cpu = {f"cpu_{k}": v for k, v in timing.summary(self.cpu).items() if k != "n"}
-        return {**s, **cpu, "steps": self.steps, "at_limit": self.at_limit,
+        return {**s, **cpu, **self._preemption(), "steps": self.steps, "at_limit": self.at_limit,
                 "at_limit_share": self.at_limit / max(self.steps, 1), "fallbacks": self.fallbacks,
                 "failed_steps": self.failed, "violations": self.violations,
                 "worst": {k: float(v) for k, v in self.worst.items()},
@@ -78,8 +93,47 @@ class Tally:
                 "compared_with_daqp": self.compared, "max_abs_du_vs_daqp": self.max_du,
                 "contact_share": self.contact_steps / max(self.steps, 1)}
 
+    def _preemption(self) -> dict[str, Any]:
+        """Steps preempted and faulting, the slowest step's CPU time, switches, wait and faults,
+        the slowest step in CPU time with its faults, and the slowest steps neither preempted
+        nor faulting (wall, CPU)."""
+        wall, cpu = np.asarray(self.seconds), np.asarray(self.cpu)
+        switches, waits = np.asarray(self.switches, dtype=int), np.asarray(self.waits)
+        faults = np.asarray(self.faults, dtype=int)
+        if not len(wall) or len(switches) != len(wall):
+            return {"preempted": 0, "faulting": 0, "slowest": {}, "max_calm_ms": float("nan"),
+                    "cpu_max_calm_ms": float("nan")}
+        preempted = (switches > 0) | (waits > 0.0)
+        calm = ~preempted & (faults == 0)
+        k, c = int(np.argmax(wall)), int(np.argmax(cpu))
+        return {"preempted": int(preempted.sum()), "faulting": int((faults > 0).sum()),
+                "slowest": {"wall_ms": 1e3 * float(wall[k]), "cpu_ms": 1e3 * float(cpu[k]),
+                            "switches": int(switches[k]), "wait_ms": 1e3 * float(waits[k]),
+                            "faults": int(faults[k]), "cpu_slowest_faults": int(faults[c])},
+                "max_calm_ms": 1e3 * float(wall[calm].max()) if calm.any() else float("nan"),
+                "cpu_max_calm_ms": 1e3 * float(cpu[calm].max()) if calm.any() else float("nan")}
+
 
 CONTACT = 0.01  # m: a step counts as in contact when the clearance is below this
+
+
+class ThreadCounters:
+    """The thread's involuntary context switches, run-queue wait (s) and page faults so far."""
+
+    def __init__(self) -> None:
+        try:
+            self._fd: int | None = os.open("/proc/thread-self/schedstat", os.O_RDONLY)
+        except OSError:  # not Linux, or no schedstats: switches only
+            self._fd = None
+
+    def __call__(self) -> tuple[int, float, int]:
+        wait = int(os.pread(self._fd, 64, 0).split()[1]) * 1e-9 if self._fd is not None else 0.0
+        usage = resource.getrusage(resource.RUSAGE_THREAD)
+        return usage.ru_nivcsw, wait, usage.ru_minflt + usage.ru_majflt
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
 
 
 def closed_loop(controller: Controller, scenario: Scenario, tally: Tally,
@@ -92,12 +146,19 @@ def closed_loop(controller: Controller, scenario: Scenario, tally: Tally,
     q = scenario.start.astype(float).copy()
     held = measure(model, params, evaluate(model, q), obstacles, walls)  # what held at the start
     limit = np.array([params.u_lim])
+    counters = ThreadCounters()
     for k in range(round(scenario.duration / params.dt)):
         goal = schedule.goal(k * params.dt, q)
+        switches, wait, faults = counters()
         cpu, start = time.thread_time(), time.perf_counter()  # the wall window excludes thread_time
         result = controller.step(q, goal, obstacles, walls)
-        tally.seconds.append(time.perf_counter() - start)
+        end = time.perf_counter()
         tally.cpu.append(time.thread_time() - cpu)
+        tally.seconds.append(end - start)
+        switches_after, wait_after, faults_after = counters()
+        tally.switches.append(switches_after - switches)
+        tally.waits.append(wait_after - wait)
+        tally.faults.append(faults_after - faults)
         status = result.status
         tally.steps += 1
         tally.at_limit += status.at_limit
@@ -123,6 +184,7 @@ def closed_loop(controller: Controller, scenario: Scenario, tally: Tally,
         w["velocity_ratio"] = max(w["velocity_ratio"], ratio)
         q = q + params.dt * result.q_dot
         q[2] = wrap_angle(q[2])
+    counters.close()
 
 
 def benchmark(runs: int, duration: float, variants: Sequence[str] = VARIANTS, seed: int = 0,
@@ -170,6 +232,15 @@ def format_report(report: dict[str, Any]) -> str:
                         for k in ("median_ms", "p99_ms", "max_ms"))
         lines.append(f"{name:<12}{v['steps']:>9}{times}{100 * v['at_limit_share']:>9.2f}%{v['fallbacks']:>10}"
                      f"{v['failed_steps']:>8}{v['violations']:>11}{du:>10}{100 * v['contact_share']:>8.0f}%")
+    for name, v in report["variants"].items():
+        slow = v["slowest"]
+        if slow:
+            lines.append(f"{name}: {v['preempted']} steps preempted (a context switch or run-queue wait "
+                         f"in the step), {v['faulting']} with a page fault; the slowest {slow['wall_ms']:.2f} ms "
+                         f"wall ({slow['cpu_ms']:.2f} cpu, {slow['switches']} switches, {slow['wait_ms']:.2f} ms "
+                         f"waiting, {slow['faults']} faults); the slowest in cpu had {slow['cpu_slowest_faults']} "
+                         f"faults; neither preempted nor faulting: max {v['max_calm_ms']:.2f} ms wall "
+                         f"({v['cpu_max_calm_ms']:.2f} cpu)")
     return "\n".join(lines)
 
 
