@@ -118,6 +118,9 @@ def test_a_daqp_failure_falls_back_to_osqp(setup, monkeypatch, goal):
     exact = Controller(model, params).step(q, goal)
     real = solvers.solve_daqp
     monkeypatch.setattr(solvers, "solve_daqp", lambda *a: (real(*a)[0], solvers.DAQP_AT_LIMIT, 1000, 0.0, None))
+    # the retry bounded by its iterations only: its 20 ms wall-clock bound ran out under load
+    # (18 iterations in 29 ms; it needs 125-200)
+    monkeypatch.setitem(solvers.RETRY_SETTINGS, "time_limit", NO_TIME_LIMIT["time_limit"])
     with quiet_solver():
         result = Controller(model, params).step(q, goal)
     status = result.status
