@@ -6,12 +6,14 @@ Timing: what the node decides is checked against its own clock at each cycle (Cy
 it), and waits are on conditions and counts of events, so that a busy machine (pytest --load N)
 delays the tests but does not fail them. Wall-clock margins are left to mirrax-bench --ros."""
 import math
+import re
 import time
 
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from ros_helpers import pub_examples, ros
 from sensor_msgs.msg import JointState
 from setpoint_helpers import (
@@ -25,6 +27,8 @@ from setpoint_helpers import (
 from visualization_msgs.msg import Marker, MarkerArray
 
 from mirrax_control.modes import Mode
+from mirrax_control.nodes import goals
+from mirrax_control.nodes.goals import Rejected
 
 
 def test_goals_and_markers_in_another_frame_or_outside_the_limits_are_rejected():
@@ -44,9 +48,11 @@ def test_goals_and_markers_in_another_frame_or_outside_the_limits_are_rejected()
             markers.append(m)
         pub.publish(MarkerArray(markers=markers))
         goal(r, frame="map")
+        goal(r, x=1e300)  # the QP is not posed for it (DAQP: "problem non convex"): refused
         bad_legs = JointState(name=["phi1", "phi2"], position=[0.3, 0.5])  # phi2 > 0
         r.probe.create_publisher(JointState, "goal_legs", 10).publish(bad_legs)
         expected = ("goal_pose: rejected: frame 'map', expected 'odom'",
+                    "goal_pose: rejected: pose.position.x = 1e+300 m is beyond 1e+06 m of the odom origin",
                     "obstacles: marker ('frames', 0) rejected: frame 'map', expected 'odom'",
                     "goal_legs: rejected: [0.3, 0.5] is outside the joint limits")
         assert r.spin_until(lambda: all(any(e in m for m in reports) for e in expected)
@@ -57,6 +63,18 @@ def test_goals_and_markers_in_another_frame_or_outside_the_limits_are_rejected()
         n = node.cycles
         assert r.spin_until(lambda: node.cycles >= n + 5, 5.0)
         assert node.mode is Mode.WAITING
+
+
+@pytest.mark.parametrize("x, y, field", [(1e300, 0.0, "x = 1e+300"), (0.0, -2e6, "y = -2e+06"),
+                                         (1e6 + 1.0, 0.0, "x = 1e+06")])
+def test_a_goal_beyond_the_reach_is_refused_naming_the_field(x, y, field):
+    msg = PoseStamped()
+    msg.header.frame_id = "odom"
+    msg.pose.position.x, msg.pose.position.y, msg.pose.orientation.w = x, y, 1.0
+    with pytest.raises(Rejected, match=re.escape(f"pose.position.{field} m is beyond 1e+06 m")):
+        goals.goal_pose(msg, "odom")
+    msg.pose.position.x, msg.pose.position.y = -goals.GOAL_REACH, goals.GOAL_REACH  # the edge: taken
+    np.testing.assert_array_equal(goals.goal_pose(msg, "odom"), [-1e6, 1e6, 0.0])
 
 
 def test_obstacle_marker_expires_after_its_lifetime():

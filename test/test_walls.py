@@ -4,6 +4,8 @@ the rows against finite differences of h, exact culling, the spatial index, and 
 against the densest circle approximation of it."""
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from core_helpers import (
@@ -156,11 +158,11 @@ def test_index_near_returns_every_wall_within_the_radius():
     assert SegmentIndex(np.zeros((0, 5))).near(points, radii).shape == (0, 5)
 
 
-@pytest.mark.parametrize("half_length", [20.0, 1e4, 1e20])
+@pytest.mark.parametrize("half_length", [20.0, 1e4, 1e6])
 def test_a_wall_of_any_length_is_found_and_binds_as_the_same_wall_unindexed(half_length):
     # A wall across x = 0.5, 0.05 thick: near the robot every length is the same wall. 20 m is
-    # binned; 1e4 m (40 000 bins) and 1e20 m (bin numbers past int64: lost from every query
-    # before) are kept apart and returned by every query.
+    # binned; 1e4 m (40 000 bins) and 1e6 m (segments.COORD_LIMIT: longer walls are refused) are
+    # kept apart and returned by every query.
     wall = np.array([[0.5, -half_length, 0.5, half_length, 0.05]])
     index = SegmentIndex(wall)
     np.testing.assert_array_equal(index.near(np.zeros((1, 2)), np.array([1.0])), wall)
@@ -238,6 +240,17 @@ def test_controller_checks_walls():
         controller.step(q, goal, None, np.zeros((1, 4)))
     with pytest.raises(ValueError, match="half thickness"):
         controller.step(q, goal, None, np.array([[0.0, 1.0, 1.0, 1.0, -0.1]]))
+    # coordinates past COORD_LIMIT = 1e6 m: refused, named (such a wall across the path, from
+    # y = -1.234e20 to 3.21e20 m, did not bind: its closest point lost to rounding; at 1e154 m
+    # the squares overflow); at the limit, an asymmetric wall binds as a 20 m one does
+    for a, b in ((-1.234e20, 3.21e20), (-1e154, 1e154)):
+        with pytest.raises(ValueError, match=re.escape(f"wall 0 y1 = {a:g} m is beyond 1e+06 m")):
+            controller.step(q, goal, None, np.array([[0.5, a, 0.5, b, 0.05]]))
+    ahead = np.array([1.0, 0.0, 0.0, 0.0, 0.0])  # through the wall across x = 0.5: it binds
+    edge = controller.step(q, ahead, None, np.array([[0.5, -0.3e6, 0.5, 1e6, 0.05]]))
+    near = controller.step(q, ahead, None, np.array([[0.5, -20.0, 0.5, 20.0, 0.05]]))
+    assert edge.status.ok and any(a.startswith("walls") for a in edge.status.active)
+    np.testing.assert_allclose(edge.u, near.u, atol=1e-9)
     # walls=None is the circles-only controller: no walls rows
     result = controller.step(q, goal + [0.1, 0, 0, 0, 0])
     assert len(result.status.h["walls"]) == 0

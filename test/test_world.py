@@ -110,6 +110,8 @@ def test_parse_obstacles_errors_name_the_entry(items, message):
     ([{"x1": 0, "y1": 0, "x2": 1, "y2": 1, "r": 1}], r"walls\[0\]: expected a mapping"),
     ([{"x1": 0, "y1": 0, "x2": 1, "y2": 1, "thickness": -1}], r"walls\[0\].thickness: must be in"),
     ([{"x1": 0, "y1": "a", "x2": 1, "y2": 1}], r"walls\[0\].y1: expected a finite number"),
+    ([{"x1": 0, "y1": 0, "x2": 1, "y2": 1}, {"x1": 0, "y1": 0, "x2": 2e6, "y2": 0}],
+     r"walls: wall 1 x2 = 2e\+06 m is beyond 1e\+06 m \(its closest point would lose precision\)"),
 ])
 def test_parse_walls_errors_name_the_entry(items, message):
     with pytest.raises(ConfigError, match=message):

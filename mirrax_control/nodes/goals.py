@@ -9,6 +9,11 @@ from sensor_msgs.msg import JointState
 
 from mirrax_control.nodes.conversions import InvalidField, joint_positions, pose2d
 
+# m, the farthest goal taken from the world frame's origin. The controller's QP is well posed for goals
+# up to about 1e32 m (measured: beyond, DAQP reports "problem non convex" and the node holds);
+# 1000 km is past any mission of a robot that drives 0.1 m/s, far inside that.
+GOAL_REACH = 1e6
+
 
 class Rejected(ValueError):
     """A goal that is not taken: str() says why; `key` throttles its report, `level` is its
@@ -25,9 +30,14 @@ def goal_pose(msg: PoseStamped, frame: str) -> np.ndarray:
         raise Rejected("goal_pose:frame", f"goal_pose: rejected: frame '{msg.header.frame_id}', "
                        f"expected '{frame}'", "warn")
     try:
-        return pose2d(msg.pose)
+        pose = pose2d(msg.pose)
     except InvalidField as exc:
         raise Rejected("goal_pose:invalid", f"goal_pose: rejected: {exc}") from exc
+    for field, value in zip(("x", "y"), pose[:2], strict=True):
+        if abs(value) > GOAL_REACH:
+            raise Rejected("goal_pose:reach", f"goal_pose: rejected: pose.position.{field} = {value:g} m "
+                           f"is beyond {GOAL_REACH:g} m of the {frame} origin")
+    return pose
 
 
 def goal_legs(msg: JointState, names: Sequence[str], current: np.ndarray, lower: np.ndarray,

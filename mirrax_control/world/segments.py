@@ -16,6 +16,11 @@ import numpy as np
 from mirrax_control import config as cfg
 
 WALL_KEYS = {"x1", "y1", "x2", "y2"}
+# m, the largest wall coordinate taken. closest_offsets subtracts products of coordinates, so the
+# closest point's error grows as eps |coordinate|: a wall from y = -1.234e20 to 3.21e20 m across
+# the robot's path did not bind at all, and beyond 1e154 m the squares overflow. Within 1e6 m the
+# error is under 1e-9 m.
+COORD_LIMIT = 1e6
 
 
 def closest_offsets(px: np.ndarray, py: np.ndarray, walls: np.ndarray
@@ -61,7 +66,10 @@ def parse_walls(items: Any, where: str = "walls") -> np.ndarray:
         thickness = cfg.number(flat, f"{key}.thickness", low=0.0) if "thickness" in item else 0.0
         rows.append([*(cfg.number(flat, f"{key}.{k}") for k in ("x1", "y1", "x2", "y2")),
                      thickness / 2.0])
-    return np.array(rows, dtype=float).reshape(-1, 5)
+    try:
+        return check_walls(np.array(rows, dtype=float).reshape(-1, 5), where)
+    except ValueError as exc:  # a coordinate beyond COORD_LIMIT
+        raise cfg.ConfigError(str(exc)) from exc
 
 
 def check_walls(walls: np.ndarray, where: str = "walls") -> np.ndarray:
@@ -72,6 +80,11 @@ def check_walls(walls: np.ndarray, where: str = "walls") -> np.ndarray:
         raise ValueError(f"{where}: expected shape (m, 5) [x1, y1, x2, y2, w], got {arr.shape}")
     if not np.isfinite(arr).all():
         raise ValueError(f"{where}: non-finite value in {arr[~np.isfinite(arr).all(axis=1)].tolist()}")
+    far = np.abs(arr[:, :4]) > COORD_LIMIT
+    if far.any():
+        row, col = np.argwhere(far)[0]
+        raise ValueError(f"{where}: wall {row} {('x1', 'y1', 'x2', 'y2')[col]} = {arr[row, col]:g} m is "
+                         f"beyond {COORD_LIMIT:g} m (its closest point would lose precision)")
     if len(arr) and arr[:, 4].min() < 0.0:
         raise ValueError(f"{where}: negative half thickness in {arr[:, 4].tolist()}")
     return arr
