@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import OccupancyGrid
 from ros_helpers import pub_examples, ros
 from sensor_msgs.msg import JointState
 from setpoint_helpers import (
@@ -28,7 +29,11 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from mirrax_control.modes import Mode
 from mirrax_control.nodes import goals
+from mirrax_control.nodes.conversions import InvalidField
 from mirrax_control.nodes.goals import Rejected
+from mirrax_control.nodes.map_source import map_walls
+from mirrax_control.nodes.obstacle_markers import apply_markers
+from mirrax_control.world.markers import MarkerStore
 
 
 def test_goals_and_markers_in_another_frame_or_outside_the_limits_are_rejected():
@@ -75,6 +80,22 @@ def test_a_goal_beyond_the_reach_is_refused_naming_the_field(x, y, field):
         goals.goal_pose(msg, "odom")
     msg.pose.position.x, msg.pose.position.y = -goals.GOAL_REACH, goals.GOAL_REACH  # the edge: taken
     np.testing.assert_array_equal(goals.goal_pose(msg, "odom"), [-1e6, 1e6, 0.0])
+
+
+def test_a_wall_marker_or_a_map_beyond_the_limit_is_dropped_naming_it():
+    store, reports = MarkerStore(), []
+    m = Marker(ns="far", id=0, type=Marker.LINE_STRIP, action=Marker.ADD)
+    m.header.frame_id, m.pose.orientation.w, m.scale.x = "odom", 1.0, 0.1
+    m.points = [Point(x=0.0, y=0.0), Point(x=2e6, y=0.0)]
+    apply_markers(store, MarkerArray(markers=[m]), "odom", 0.0, lambda key, text, level: reports.append(text))
+    assert reports == [("obstacles: marker ('far', 0) dropped: obstacle ('far', 0): wall 0 x2 = 2e+06 m "
+                       "is beyond 1e+06 m (its closest point would lose precision)")]
+    assert len(store.arrays()[1]) == 0
+    grid = OccupancyGrid(data=[100])
+    grid.header.frame_id, grid.info.width, grid.info.height, grid.info.resolution = "odom", 1, 1, 0.1
+    grid.info.origin.position.x, grid.info.origin.orientation.w = 5e6, 1.0
+    with pytest.raises(InvalidField, match=re.escape("map: wall 0 x1 = 5e+06 m is beyond 1e+06 m")):
+        map_walls(grid, "odom", 50)
 
 
 def test_obstacle_marker_expires_after_its_lifetime():

@@ -7,6 +7,7 @@ from nav_msgs.msg import OccupancyGrid
 
 from mirrax_control.nodes.conversions import InvalidField, pose2d
 from mirrax_control.world.grid import check_grid, grid_walls
+from mirrax_control.world.segments import check_walls
 
 
 def map_walls(msg: OccupancyGrid, frame: str, threshold: int) -> np.ndarray:
@@ -20,4 +21,7 @@ def map_walls(msg: OccupancyGrid, frame: str, threshold: int) -> np.ndarray:
         raise InvalidField(str(exc)) from exc
     origin = pose2d(info.origin, "info.origin")
     data = np.frombuffer(msg.data, dtype=np.int8).reshape(info.height, info.width)
-    return grid_walls(data, info.resolution, tuple(origin.tolist()), threshold)
+    try:  # a map far out (its origin) has walls beyond segments.COORD_LIMIT
+        return check_walls(grid_walls(data, info.resolution, tuple(origin.tolist()), threshold), "map")
+    except ValueError as exc:
+        raise InvalidField(str(exc)) from exc

@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 from visualization_msgs.msg import Marker, MarkerArray
 
-from mirrax_control.nodes.conversions import InvalidField, marker_circle, marker_walls
+from mirrax_control.nodes.conversions import marker_circle, marker_walls
 from mirrax_control.world.markers import MarkerStore
 
 Report = Callable[[str, str, str], None]  # (throttle key, message, level 'warn' | 'error')
@@ -39,5 +39,5 @@ def apply_markers(store: MarkerStore, msg: MarkerArray, frame: str, now: float,
                     store.add_circle(key, *marker_circle(m, f"markers[{i}]"), expires)
                 else:
                     store.add_walls(key, marker_walls(m, f"markers[{i}]"), expires)
-            except InvalidField as exc:
+            except ValueError as exc:  # InvalidField, or the store's check (a wall beyond COORD_LIMIT)
                 report("obstacles:invalid", f"obstacles: marker {key} dropped: {exc}", "error")
