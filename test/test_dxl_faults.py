@@ -118,3 +118,25 @@ def test_an_input_voltage_error_turns_the_torque_off_only_by_the_torque_off_acti
     assert "[info] servo ID 3 (wheel3) hardware error 0x00: cleared" in logs
     assert all(st.reboots == 0 for st in chain.status)
     chain.shutdown(keep_leg_torque=False)
+
+
+def test_a_silence_of_over_half_the_bus_watchdog_is_rearmed_before_the_next_goals(bus: Emulator) -> None:
+    """The chain silent for 0.6 of its 100 ms watchdog (its last_io set back: no wall-clock
+    wait) while the servos' watchdogs ran out (a stall of this process; Bus Watchdog -1, goals
+    read-only): the next cycle clears and re-arms them before its goals (the chain re-arms after
+    half a period of silence), with no health read."""
+    chain = new_chain(bus, [])
+    written = False
+    for _ in range(5):  # bounded; a cycle that loses its core for 100 ms after the re-arm trips again
+        chain.cycle(np.zeros(4), None)
+        with bus.lock:
+            for servo in bus.servos.values():
+                servo.table[ct.BUS_WATCHDOG.address] = 0xFF  # -1: ran out
+        chain.last_io -= 0.6 * chain.cfg.watchdog_ms / 1000.0
+        chain.cycle(np.array(WHEELS), None, health=0)
+        if bus.value(1, ct.GOAL_VELOCITY) == WHEEL_1_RAD_S:
+            written = True
+            break
+    assert written, bus.rejected_writes[-3:]
+    assert all(bus.value(i, ct.BUS_WATCHDOG) in ARMED for i in range(1, 7))
+    chain.shutdown(keep_leg_torque=False)
