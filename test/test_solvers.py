@@ -132,6 +132,8 @@ def test_daqp_at_its_iteration_limit_falls_back_to_a_cold_osqp(monkeypatch) -> N
         alone = DaqpBackend(fallback=False).solve(E, Q, G, LOWER, UPPER)
     assert (saved.solved, saved.backend, saved.fallback, saved.at_limit) == (True, "osqp", True, True)
     assert saved.status == "solved"
+    # diagnostics of both solvers: DAQP's one iteration and OSQP's (at least one), their times
+    assert saved.iterations >= 1 + 1 and saved.solve_time > 0.0
     np.testing.assert_allclose(saved.x, X, atol=TOL)
     assert (alone.solved, alone.backend, alone.fallback, alone.at_limit) == (False, "daqp", False, True)
     assert alone.status == f"daqp exitflag {solvers.DAQP_AT_LIMIT}"
