@@ -60,8 +60,9 @@ def test_hand_worked_qps_are_solved_exactly(backend) -> None:
 
 
 def test_daqp_returns_the_multipliers_with_their_sign() -> None:
-    x, exitflag, iterations, _, lam = solve_daqp(E, Q, G, LOWER, UPPER)
+    x, exitflag, iterations, solve_time, lam = solve_daqp(E, Q, G, LOWER, UPPER)
     assert exitflag == 1 and iterations >= 2  # two rows become active, one at a time
+    assert solve_time > 0.0  # DAQP's own time (the benches report it)
     np.testing.assert_allclose(x, X, atol=TOL)
     np.testing.assert_allclose(lam, Y, atol=TOL)
 
@@ -108,7 +109,7 @@ def test_osqp_at_its_iteration_limit_falls_back_to_daqp() -> None:
         saved = OsqpBackend(settings={**UNTIMED, "max_iter": 1}).solve(E, Q, G, LOWER, UPPER)
         alone = OsqpBackend(fallback=False, settings={**UNTIMED, "max_iter": 1}).solve(E, Q, G, LOWER, UPPER)
     assert (saved.solved, saved.backend, saved.fallback, saved.at_limit) == (True, "daqp", True, True)
-    assert saved.status == "daqp exitflag 1" and saved.iterations >= 1 + 2
+    assert saved.status == "daqp exitflag 1" and saved.iterations >= 1 + 2 and saved.solve_time > 0.0
     np.testing.assert_allclose(saved.x, X, atol=TOL)
     assert (alone.solved, alone.backend, alone.fallback, alone.at_limit) == (False, "osqp", False, True)
 
