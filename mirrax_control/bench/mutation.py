@@ -5,7 +5,7 @@ package's, or --tree DIR, e.g. `git archive <commit> | tar -x -C DIR` to measure
 commit with its own tests) is copied to a scratch directory, mutmut's configuration is written
 there, `mutmut run` runs under nice, and each module's counts and score are printed:
 
-    score = (killed + timeout + caught by type check) / (mutants - skipped)
+    score = (killed + timeout + caught by type check + segfault) / (mutants - skipped)
 
 A mutant no selected test runs ('no tests') counts as surviving, a timeout as killed. mutmut's
 timeout is wall-clock, so under nice on a busy machine a slow survivor can time out: the counts
@@ -62,7 +62,8 @@ DEFAULT = ("constraints", "controller")
 # costs 5 x; under nice on a loaded machine slow survivors time out too (--timeout-multiplier)
 TIMEOUT_MULTIPLIER = 5.0
 COPY = ("mirrax_control", "test", "config", "setup.py")
-KILLED = {"killed", "timeout", "caught by type check"}
+# a test process the mutant crashed (e.g. None passed to DAQP's C code: SIGSEGV) failed the tests
+KILLED = {"killed", "timeout", "caught by type check", "segfault"}
 _RESULT = re.compile(r"^\s*(?P<name>\S+__mutmut_\d+): (?P<status>.+?)\s*$")
 
 
