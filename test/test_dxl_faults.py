@@ -53,10 +53,14 @@ def cycle_until(chain: ServoChain, until: Callable[[], object], health: int | No
 def test_a_servo_that_stops_answering_is_marked_missing_and_reinitialised_when_back(bus: Emulator) -> None:
     logs: list[str] = []
     chain = new_chain(bus, logs)
+    # 125 units x 0.229 rpm = 28.6 rpm = 3.0 rad/s of motor, 0.9995 rad/s of wheel
+    assert cycle_until(chain, lambda: np.allclose(chain.velocity[:4], 0.9995, atol=1e-3)), chain.velocity
     bus.silence(2)
     assert cycle_until(chain, lambda: not chain.status[1].responding)
+    chain.cycle(np.array(WHEELS), None)
     assert chain.status[1].message.startswith("not responding: ")
-    assert chain.velocity[1] == 0.0 and chain.status[1].packet_errors >= chain.cfg.max_missed
+    assert chain.status[1].packet_errors >= chain.cfg.max_missed
+    assert chain.velocity[1] == 0.0  # not its last reading, 0.9995
     missing = [m for m in logs if m.startswith("[error] servo ID 2 (wheel2) not responding")]
     chain.recover()  # still silent: no second error, the reason kept
     chain.cycle(np.array(WHEELS), None)
