@@ -24,9 +24,9 @@ from mirrax_control.nodes.setpoint_node import LEG_TOPIC, WHEEL_TOPIC, SetpointN
 
 ROOT = Path(__file__).resolve().parents[1]
 Q0 = np.array([0.0, 0.0, 0.0, 0.3, -0.3])
-WINDOW = 20     # commands observed while stopped: a second at RATE
+WINDOW = 20     # commands sent while stopped (a second at RATE): more than the DDS queues hold
 TIMEOUT = 10.0  # s, bound of every wait (a loaded machine)
-RECEIVED = 3    # safe commands received over DDS after the first (KEEP_LAST 1: some may be lost)
+RECEIVED = 3    # commands received over DDS once WINDOW were sent (KEEP_LAST 1: not each)
 
 
 def sent(publisher) -> list:
@@ -98,28 +98,18 @@ class Rig:
         count = len(self.wheels.messages)
         assert self.r.spin_until(lambda: len(self.wheels.messages) > count and self.moving(), TIMEOUT)
 
-    def mark(self) -> tuple[int, int]:
-        return len(self.wheels.messages), len(self.legs.messages)
-
-    def safe_since(self, mark: tuple[int, int], count: int = WINDOW) -> tuple[list, list]:
+    def safe_since_stop(self, count: int = WINDOW) -> tuple[list, list]:
         """What the node sent from its handling of the last stop on (the first is the stop's own
-        command), once `count` wheel commands have been sent; with what was received from the
-        first safe command after `mark` on (one publisher's messages arrive in order, and before
-        it the robot was moving), once RECEIVED more have come. Counts of the node's sends, not
-        time: a busy machine runs many control steps during the service call."""
+        command), once `count` wheel commands have been sent; with what was received after that
+        moment, RECEIVED or more: by then the reader's queue (depth 10) and the writer's (1) hold
+        only commands sent after the stop. Counts of sends, not time: a busy machine runs many
+        control steps during the service call, and stale inputs make safe commands before it."""
         assert self.stops, "the node handled no stop"
         wheels_sent, legs_sent = self.stops[-1]
-
-        def found() -> int | None:
-            return next((i for i in range(mark[0], len(self.wheels.messages))
-                         if not np.any(self.wheels.messages[i].data)), None)
-
-        assert self.r.spin_until(lambda: len(self.sent_wheels) >= wheels_sent + count
-                                 and found() is not None
-                                 and len(self.wheels.messages) >= found() + RECEIVED, TIMEOUT)
-        wheels_at = found()
-        legs_at = next(i for i in range(mark[1], len(self.legs.messages))
-                       if list(self.legs.messages[i].data) == Q0[3:5].tolist())
+        assert self.r.spin_until(lambda: len(self.sent_wheels) >= wheels_sent + count, TIMEOUT)
+        wheels_at, legs_at = len(self.wheels.messages), len(self.legs.messages)
+        assert self.r.spin_until(lambda: len(self.wheels.messages) >= wheels_at + RECEIVED
+                                 and len(self.legs.messages) >= legs_at + RECEIVED, TIMEOUT)
         return (self.sent_wheels[wheels_sent:] + self.wheels.messages[wheels_at:],
                 self.sent_legs[legs_sent:] + self.legs.messages[legs_at:])
 
@@ -147,13 +137,12 @@ def test_stop_latches_the_safe_command_whatever_goals_arrive_until_resume():
         rig.wait_moving()
         assert r.spin_until(lambda: rig.legs.last is not None  # the legs are commanded to move too
                             and list(rig.legs.last.data) != Q0[3:5].tolist(), TIMEOUT)
-        mark = rig.mark()
         response = rig.call("stop")
         assert response.success and "stopped" in response.message
         for k in range(3):  # new goals and leg goals while stopped
             rig.goal(-1.0 + k, legs=(0.1 * k, -0.1 * k))
             r.spin_for(0.1)
-        assert_safe(*rig.safe_since(mark))
+        assert_safe(*rig.safe_since_stop())
         assert rig.node.mode is Mode.STOPPED
         status = rig.wait_status("stopped")
         assert (status["stopped"], status["stopped_by"]) == ("True", "~/stop")
@@ -172,13 +161,12 @@ def test_estop_stops_and_resume_waits_for_its_release():
         rig = Rig(r)
         rig.goal(1.0, legs=(0.6, -0.6))
         rig.wait_moving()
-        mark = rig.mark()
         rig.estop_pub.publish(Bool(data=True))
         assert r.spin_until(lambda: rig.node.mode is Mode.STOPPED, TIMEOUT)
         rig.goal(2.0)
         refused = rig.call("resume")
         assert not refused.success and "estop is pressed" in refused.message
-        assert_safe(*rig.safe_since(mark))
+        assert_safe(*rig.safe_since_stop())
         status = rig.wait_status("stopped")
         assert (status["stopped_by"], status["estop_pressed"]) == ("estop", "True")
         rig.estop_pub.publish(Bool(data=False))  # released: still stopped until ~/resume
@@ -195,10 +183,9 @@ def test_cancel_goal_drops_the_goal_and_holds():
         rig = Rig(r)
         rig.goal(1.0, legs=(0.6, -0.6))
         rig.wait_moving()
-        mark = rig.mark()
         response = rig.call("cancel_goal")
         assert response.success and response.message == "goal cancelled: holding"
-        assert_safe(*rig.safe_since(mark))
+        assert_safe(*rig.safe_since_stop())
         assert rig.node.mode is Mode.WAITING
         assert rig.call("cancel_goal").message == "no goal: holding"
         rig.goal(0.5)  # a new goal runs again (no resume needed)
