@@ -320,7 +320,10 @@ def test_odometry_follows_emulated_wheels(rig) -> None:
     q0 = _odom_q(probe, legs)
     wheels = [0.6, 0.2, -0.3, 0.5]
     w0 = np.array(probe.joint_state.position[:4])
-    probe.drive(wheels, legs, lambda: False, 1.0)
+    # until each wheel has turned 0.15 rad (1 s unloaded; a busy machine runs fewer cycles a
+    # second, and a command gone stale stops the wheels meanwhile): a turn, not a time
+    assert probe.drive(wheels, legs, lambda: bool(np.all(np.abs(np.array(probe.joint_state.position[:4]) - w0)
+                                                         > 0.15)), 60.0)
     probe.diag.clear()  # the next bus status is from after the stop
     assert probe.drive([0.0] * 4, legs, settled, 30.0)
     probe.drive([0.0] * 4, legs, lambda: False, 0.1)
@@ -328,7 +331,7 @@ def test_odometry_follows_emulated_wheels(rig) -> None:
     # equal parts: on a busy machine the wheels do not start and stop together (a stalled cycle,
     # a command gone stale, a servo that missed reads), so not the commanded rates times a time
     turned = np.array(probe.joint_state.position[:4]) - w0
-    assert np.all(np.abs(turned) > 0.1), turned  # each wheel did turn (0.2 rad/s for 1 s at least)
+    assert np.all(np.abs(turned) > 0.15), turned  # each wheel did turn
     q = q0.copy()
     for _ in range(200):
         q = q + configuration_rate(model, q, np.concatenate([turned / 200, [0.0, 0.0]]))
