@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dxl_fixtures import LEG_SHAFTS, chain_config, emulated_bus
+from dxl_fixtures import LEG_SHAFTS, chain_config, emulated_bus, wait_for
 
 from mirrax_control.dynamixel import control_table as ct
 from mirrax_control.dynamixel.chain import ServoChain
@@ -79,12 +79,14 @@ def test_torque_off_and_on(bus: Emulator) -> None:
     logs: list[str] = []
     chain = new_chain(bus, logs)
     chain.set_torque(False)
-    assert [bus.value(i, ct.TORQUE_ENABLE) for i in range(1, 7)] == [0] * 6
+    # bounded wait: at load 20 a status can time out and its write be served just after
+    assert wait_for(lambda: [bus.value(i, ct.TORQUE_ENABLE) for i in range(1, 7)] == [0] * 6, 10.0), logs[-3:]
     for _ in range(3):  # torque off: no goals written
         chain.cycle(np.array(WHEELS), [1.0, -1.0])
     assert [bus.value(i, ct.GOAL_VELOCITY) for i in range(1, 5)] == [0] * 4
-    chain.set_torque(True)
-    assert [bus.value(i, ct.TORQUE_ENABLE) for i in range(1, 7)] == [1] * 6
+    chain.set_torque(True)  # a servo whose init lost a status at load 20: recover() brings it back
+    assert cycle_until(chain, lambda: [bus.value(i, ct.TORQUE_ENABLE) for i in range(1, 7)] == [1] * 6,
+                       recover=True, cycles=20)
     assert all(bus.value(i, ct.BUS_WATCHDOG) in ARMED for i in range(1, 7))
     assert cycle_until(chain, lambda: [bus.value(i, ct.GOAL_VELOCITY) for i in range(1, 5)] == [WHEEL_1_RAD_S] * 4)
     bus.silence(3)  # torque on with a servo that does not answer: marked missing, the rest on
@@ -92,14 +94,15 @@ def test_torque_off_and_on(bus: Emulator) -> None:
     chain.set_torque(True)
     assert not chain.status[2].responding and chain.status[2].packet_errors == errors + 1
     assert chain.status[2].message.startswith("not responding: initialisation for torque on failed: ")
-    assert all(chain.status[j].responding for j in (0, 1, 3, 4, 5))
+    assert cycle_until(chain, lambda: all(chain.status[j].responding for j in (0, 1, 3, 4, 5)),
+                       recover=True, cycles=20)
     bus.silence(3, False)
     bus.silence(4)  # torque off with a servo that does not answer: the others still off
     errors, warnings = chain.status[3].packet_errors, len(logs)
     chain.set_torque(False)
     assert chain.status[3].packet_errors == errors + 1
     assert [m for m in logs[warnings:] if m.startswith("[warn] ") and "ID 4" in m], logs[warnings:]
-    assert [bus.value(i, ct.TORQUE_ENABLE) for i in (1, 2, 5, 6)] == [0] * 4
+    assert wait_for(lambda: [bus.value(i, ct.TORQUE_ENABLE) for i in (1, 2, 5, 6)] == [0] * 4, 10.0)
     chain.shutdown(keep_leg_torque=False)
 
 
