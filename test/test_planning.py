@@ -108,6 +108,39 @@ def test_a_motion_where_a_candidate_wheel_goes_positive_is_invalid(monkeypatch):
     assert accepted >= 20
 
 
+def eq19_candidates(q):
+    """By hand from the kinematics: (h, in_band) of each wheel at q, Eq. (19) through that wheel,
+    h = d_b - (p_com,y - p_w,y) (legs both towards +y_b, sigma = +1), and whether its |y_b| is
+    within the planner's widened candidate band of the nearest wheel's: one control step of both
+    wheels at the leg rate limit, dt u_max (L_i + min L), plus CANDIDATE_BAND."""
+    state = evaluate(MODEL, q)
+    y, com_y = state.wheels[:, 1], state.com[1]
+    assert com_y >= 0.0 and np.all(y >= 0.0)  # the sigma = +1 case
+    band = PARAMS.dt * 0.8 * (MODEL.wheel_distance + MODEL.wheel_distance.min()) + validity.CANDIDATE_BAND
+    return PARAMS.balance_margin - (com_y - y), y - y.min() <= band
+
+
+def test_a_motion_on_which_a_wheel_enters_the_candidate_band_with_h_above_0_is_invalid():
+    # Both ends are valid (every candidate h <= 0, h_b <= -margin). At a, wheel W4 is a
+    # candidate with h = 0; its h grows as the legs move, to +4.4 mm where W4 leaves the band
+    # (s = 0.149), and the planning value jumps down there: the Lipschitz bound between two
+    # checked states on either side of the jump does not hold.
+    check = checker(np.zeros((0, 3)))
+    a, b = np.array([0, 0, 0, 0.81, -1.501]), np.array([0, 0, 0, 0.87151, -1.41863])
+    check.anchors = [a, b]
+    assert check.valid(a) and check.valid(b)
+    s = np.linspace(0.0, 1.0, 2001)
+    h, band = (np.array(column) for column in zip(*(eq19_candidates(a + t * (b - a)) for t in s)))
+    broken = band[:, 3] & (h[:, 3] > 0.0)  # W4 a candidate with h > 0
+    assert broken.any() and not broken[0] and not broken[-1]
+    assert 0.002 < h[broken, 3].max() < 0.006
+    assert not check.motion_valid(a, b)
+    # the rest of the motion, from just after W4 has left the band: every state is fine
+    after = np.flatnonzero(broken)[-1] + 10
+    assert np.all(h[after:, 2] <= 0.0) and not band[after:, 3].any()
+    assert check.motion_valid(a + s[after] * (b - a), b)
+
+
 def test_a_plan_around_a_wall_is_valid_and_ends_exactly_at_the_goal():
     wall = np.array([[0.9, y, 0.1] for y in np.arange(-0.6, 0.61, 0.15)])
     start, goal = np.zeros(5), np.array([1.8, 0.0, 0.0, 0.3, -0.3])

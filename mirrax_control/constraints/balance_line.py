@@ -76,6 +76,12 @@ class SupportLine:
         self._labels = [f"balance:support_line:W{w + 1}" for w in range(4)]
         self._curvature = line_curvature(model, params)
 
+    @property
+    def band(self) -> np.ndarray:
+        """Per wheel (m): a wheel this much farther from the base link than the nearest is a
+        candidate."""
+        return np.array(self._band)
+
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         wheels, h, grad = _candidates(state, self._margin, self._band)
         g = np.array([(0.0, 0.0, 0.0, gx, gy) for gx, gy in grad])

@@ -35,7 +35,7 @@ from typing import Protocol
 import numpy as np
 
 from mirrax_control.constraints import balance_value
-from mirrax_control.constraints.balance_line import SupportLine
+from mirrax_control.constraints.balance_line import SupportLine, support_line
 from mirrax_control.constraints.balance_polygon import SupportPolygon
 from mirrax_control.controller import wrap_angle
 from mirrax_control.geometry import features, features_many, kinematic_map
@@ -46,6 +46,7 @@ from mirrax_control.planning.port_zones import PortZones
 from mirrax_control.planning.settings import PlanningSettings
 
 _NO_OBSTACLES = np.zeros((0, 3))
+_NO_BAND = np.zeros(0)  # the hull has no candidate band
 MAX_DEPTH = 12  # bisections of a motion's balance check
 COARSE = 8      # a motion's clearance is checked on every COARSE-th state first
 JOINT_SLACK = 0.01  # rad: a measured leg this far past a joint limit is planned from the limit
@@ -144,10 +145,13 @@ class ValidityChecker:
     def _rows(self, q: np.ndarray) -> np.ndarray:
         """h - R(q) of every balance row at q (the support wheel's first)."""
         state = self._state(q)
-        relaxation = self.ports.relaxation(state)
-        open_ = self._open_rows is not None and not relaxation and not self.at_port(q[None], self.settings.margin_ramp)[0]
-        rows = self._open_rows if open_ else self._balance_rows
-        return rows.rows(state, _NO_OBSTACLES).h - relaxation
+        return self._family(q, state).rows(state, _NO_OBSTACLES).h - self.ports.relaxation(state)
+
+    def _family(self, q: np.ndarray, state: KinematicState) -> SupportLine | SupportPolygon:
+        """The balance rows the planning value of q uses: the widened band's away from the ports."""
+        open_ = (self._open_rows is not None and not self.ports.relaxation(state)
+                 and not self.at_port(q[None], self.settings.margin_ramp)[0])
+        return self._open_rows if open_ else self._balance_rows
 
     def _value(self, h: np.ndarray) -> float:
         if self.params.balance_model != "support_line":
@@ -236,7 +240,14 @@ class ValidityChecker:
         the ports: certifying only h_b <= 0 between the checks would let a candidate wheel's h
         reach +balance_margin there, which the controller does not let grow (the robot stalled
         at such kinks while following valid plans, README Planner). With the hull or relaxed by
-        a port, the bound stays below the larger of 0 (h_b - R <= 0) and the ends' levels."""
+        a port, the bound stays below the larger of 0 (h_b - R <= 0) and the ends' levels.
+
+        The support line's value jumps up where a wheel enters the candidate band (its row
+        appears), so the bound is applied to the ends' values with the band widened by the change
+        of a wheel's gap to the nearest possible over the stretch, (L_i |dphi_i| + max_j L_j
+        |dphi_j|) ds (the legs' changes): every wheel that is a candidate anywhere on the stretch
+        has its row in both, and their largest row is Lipschitz. At 2^-MAX_DEPTH of the motion,
+        the ends' own values."""
         d = self.delta(a, b)
         base = self.ports.relaxation_lipschitz(self._state(a), self.bound(a, b))  # R along the motion
         if not d[3] and not d[4] and not base:  # legs fixed, R = 0: the value is that of a
@@ -244,22 +255,48 @@ class ValidityChecker:
 
         line = self.params.balance_model == "support_line"
 
-        def h(s: float) -> tuple[float, float] | None:  # None: the state at s breaks its level
+        # value, level, band; every wheel's gap to the nearest, h (Eq. 19 through it) - R
+        Check = tuple[float, float, np.ndarray, np.ndarray, np.ndarray]
+        every = np.full(4, math.inf)
+
+        def h(s: float) -> Check | None:  # None: the state at s breaks its level
             q = a + s * d
-            value, level = self.balance(q), self._balance_level(q)
+            state = self._state(q)
+            relaxation = self.ports.relaxation(state)
+            family, level = self._family(q, state), self._balance_level(q)
+            if not line:
+                value = self._value(family.rows(state, _NO_OBSTACLES).h - relaxation)
+                return None if value > level else (value, max(0.0, level), _NO_BAND, _NO_BAND, _NO_BAND)
+            h_all, _, wheels = support_line(state, self.params.balance_margin, every)
+            near = np.abs(state.wheels[:, 1])
+            gap, h_wheel = near - near.min(), np.empty(4)
+            h_wheel[wheels] = h_all - relaxation
+            rows = np.concatenate([h_all[:1] - relaxation, h_wheel])  # the support wheel's first
+            value = self._value(rows[np.concatenate([[True], gap <= family.band])])  # = balance(q)
             if value > level:
                 return None
-            strict = line and not self.ports.relaxation(self._state(q))  # see the docstring
-            return value, (level if strict else max(0.0, level))
+            return value, (level if not relaxation else max(0.0, level)), family.band, gap, rows
 
-        span = self.lip * float(max(abs(d[3]), abs(d[4]))) + base
+        dphi = float(max(abs(d[3]), abs(d[4])))
+        span = self.lip * dphi + base
+        moves = self.model.wheel_distance * np.abs(d[3 + self.model.wheel_leg])  # of each wheel's |y_b|
+        drift = moves + moves.max()  # the largest change of each wheel's gap over the motion
+
+        def upper(c0: Check, c1: Check, ds: float) -> tuple[float, float]:
+            """The ends' values with every wheel that can be a candidate somewhere on the stretch."""
+            if not line:
+                return c0[0], c1[0]
+            band = np.maximum(c0[2], c1[2]) + drift * ds
+            return tuple(self._value(c[4][np.concatenate([[True], c[3] <= band])]) for c in (c0, c1))
+
         h0, h1 = h(0.0), h(1.0)
         if h0 is None or h1 is None:
             return False
         stack = [(0.0, h0, 1.0, h1, 0)]
         while stack:
-            s0, (v0, t0), s1, (v1, t1), depth = stack.pop()
-            if 0.5 * (v0 + v1) + 0.5 * span * (s1 - s0) <= max(t0, t1):
+            s0, c0, s1, c1, depth = stack.pop()
+            slack = max(c0[1], c1[1]) - 0.5 * span * (s1 - s0)
+            if 0.5 * (c0[0] + c1[0]) <= slack and (depth >= MAX_DEPTH or 0.5 * sum(upper(c0, c1, s1 - s0)) <= slack):
                 continue
             if depth >= MAX_DEPTH:
                 return False
@@ -267,7 +304,7 @@ class ValidityChecker:
             hm = h(sm)
             if hm is None:
                 return False
-            stack += [(s0, (v0, t0), sm, hm, depth + 1), (sm, hm, s1, (v1, t1), depth + 1)]
+            stack += [(s0, c0, sm, hm, depth + 1), (sm, hm, s1, c1, depth + 1)]
         return True
 
     def path_valid(self, path: np.ndarray) -> bool:
