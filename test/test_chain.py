@@ -33,6 +33,7 @@ def test_goal_pose_moves_the_emulated_wheels(tmp_path: Path) -> None:
         # power-up, inside its window (-0.094, 1.894) rad (README: leg angles at power-up)
         driver = DriverProcess(emulator.port, tmp_path / "driver.log", DOMAIN,
                                position_offset=OFFSETS, timeout_margin_ms=100.0,
+                               init_timeout_margin_ms=2000.0,
                                leg_position_min=[-0.1, -1.9], leg_position_max=[1.9, 0.1])
         log = open(tmp_path / "setpoint.log", "w")  # noqa: SIM115 (closed below)
         setpoint = subprocess.Popen(

@@ -70,7 +70,7 @@ def registers(emulator, reg: ct.Register, ids=ALL_IDS) -> list[int]:
 def test_transitions_do_what_they_say(tmp_path: Path) -> None:
     with emulated_bus(tmp_path, shafts=LEG_SHAFTS) as emulator, \
             DriverProcess(emulator.port, tmp_path / "driver.log", 74, autostart=False,
-                          timeout_margin_ms=MARGIN_MS) as driver, ros(74) as r:
+                          timeout_margin_ms=MARGIN_MS, init_timeout_margin_ms=2000.0) as driver, ros(74) as r:
         client = Client(r)
         assert client.state() == "unconfigured", driver.output()
         assert not port_open(driver, emulator)

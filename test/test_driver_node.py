@@ -118,7 +118,8 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Emulator, Dr
     with emulated_bus(tmp) as emulator:
         # in-process emulator thread: allow for GIL hand-over delays in the status timeout
         driver = DriverProcess(emulator.port, tmp / "driver.log", DOMAIN, direction_sign=SIGNS,
-                               position_offset=OFFSETS, timeout_margin_ms=100.0, robot_config=robot)
+                               position_offset=OFFSETS, timeout_margin_ms=100.0,
+                               init_timeout_margin_ms=2000.0, robot_config=robot)
         probe = Probe()
         try:
             if not probe.wait(lambda: probe.joint_count > 2 and probe.diag, 30.0):
@@ -375,7 +376,8 @@ def test_ambiguous_leg_at_power_up_refuses_torque(tmp_path: Path) -> None:
     """Packaged parameters (gear 3, offset 0), servos powered up at 2048 ticks: phi1 reads
     pi / 3 = 1.047 rad, and 1.047 + 2 pi / 3 = 3.142 rad is within the limits too."""
     with emulated_bus(tmp_path) as emulator:
-        driver = DriverProcess(emulator.port, tmp_path / "driver.log", DOMAIN + 2, timeout_margin_ms=100.0)
+        driver = DriverProcess(emulator.port, tmp_path / "driver.log", DOMAIN + 2, timeout_margin_ms=100.0,
+                               init_timeout_margin_ms=2000.0)
         driver.proc.wait(timeout=60)
         assert driver.stop() == 1, driver.output()
         out = driver.output()

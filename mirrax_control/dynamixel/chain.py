@@ -28,8 +28,6 @@ WHEELS = (0, 1, 2, 3)
 LEGS = (4, 5)
 HARDWARE_ERROR_ACTIONS = ("reboot", "torque_off", "report")
 INIT_ATTEMPTS = 3  # a start-up transaction may lose a packet like any other
-INIT_MARGIN_MS = 250.0  # status timeout margin while connecting: not time-critical, and a
-                        # busy computer (or emulator) must not fail the start
 Log = Callable[[str, str], None]  # (level "info" | "warn" | "error", message)
 
 
@@ -51,6 +49,8 @@ class ChainConfig:
     watchdog_ms: int
     max_missed: int = 3
     timeout_margin_ms: float = 4.0
+    init_margin_ms: float = 250.0      # the margin while connecting: not time-critical, and a
+                                       # busy computer (or emulator) must not fail the start
     leg_margin: float = 0.1            # rad a limp leg may be beyond leg_min/max (leg_angle)
 
 
@@ -95,7 +95,7 @@ class ServoChain:
         """Open the port and initialise every servo. strict: any servo failure raises."""
         latency, self.latency_message, _ = usb_latency_timer(self.cfg.port)
         bus = DxlBus(self.cfg.port, self.cfg.baudrate, float(latency or 0),
-                     max(self.cfg.timeout_margin_ms, INIT_MARGIN_MS))
+                     max(self.cfg.timeout_margin_ms, self.cfg.init_margin_ms))
         bus.open()
         self.bus = bus
         try:

@@ -101,6 +101,8 @@ PARAMETERS: dict[str, tuple[Any, str, dict[str, Any]]] = {
                          {"integer_range": _int_range(1, 100)}),
     "timeout_margin_ms": (4.0, "status packet timeout beyond wire time and USB latency (ms)",
                           {"floating_point_range": _float_range(0.5, 100.0)}),
+    "init_timeout_margin_ms": (250.0, "status packet timeout margin while connecting (ms; at least timeout_margin_ms)",
+                               {"floating_point_range": _float_range(0.5, 10000.0)}),
     "reconnect_backoff_max": (2.0, "longest wait between reconnection attempts (s)",
                               {"floating_point_range": _float_range(0.1, 60.0)}),
 }
@@ -178,7 +180,8 @@ class DriverNode(DriverLifecycle):
             leg_mode=p["leg_operating_mode"], wheel_velocity_limit=p["wheel_velocity_limit"],
             leg_velocity=p["leg_velocity"], leg_min=(lo[0], lo[1]), leg_max=(hi[0], hi[1]),
             watchdog_ms=p["bus_watchdog_ms"], max_missed=p["max_missed_reads"],
-            timeout_margin_ms=p["timeout_margin_ms"], leg_margin=p["leg_range_margin"])
+            timeout_margin_ms=p["timeout_margin_ms"],
+            init_margin_ms=p["init_timeout_margin_ms"], leg_margin=p["leg_range_margin"])
         limit_raw = max(abs(scales[j].velocity_to_raw(cfg.wheel_velocity_limit)) for j in range(4))
         if limit_raw > 1023:
             raise ConfigError(f"parameter wheel_velocity_limit: {cfg.wheel_velocity_limit} rad/s needs "
