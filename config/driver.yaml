@@ -29,4 +29,5 @@ driver_node:
     diagnostics_rate_hz: 1.0
     max_missed_reads: 3
     timeout_margin_ms: 4.0
+    init_timeout_margin_ms: 250.0    # the same while connecting (the larger of the two)
     reconnect_backoff_max: 2.0

@@ -50,6 +50,7 @@ EXPLICIT: dict[str, dict[str, Any]] = {
         "leg_position_min": [0.0, -2.0], "leg_position_max": [2.0, 0.0],
         "bus_watchdog_ms": 200, "max_missed_reads": 5,
         "timeout_margin_ms": 40.0,  # the emulator answers from this loaded test process
+        "init_timeout_margin_ms": 2000.0,
     },
 }
 
