@@ -1,10 +1,12 @@
 """A plan's straight segments checked state by state, and a stretch that breaks the balance
 level routed round it by a detour of the legs, so that the controller can drive every segment.
 
-The motion check (validity.py) certifies balance between two checked states by a Lipschitz bound,
-but the planning value jumps where a candidate wheel enters or leaves the support line's band
-(its row appears or goes), so a segment can pass the check with states in between where a
-candidate inside the band has h > 0. Driving such a segment, the controller holds that h at 0
+The motion check (validity.py) certifies balance between two checked states by a Lipschitz bound.
+The planning value jumps where a candidate wheel enters or leaves the support line's band (its
+row appears or goes); validity.py widens the band by the gap change possible over a stretch
+(75225e2), but not where a port's rows give way to the open ones or the support wheel changes
+inside it, so a segment can still pass with states in between where a candidate inside the band
+has h > 0 (before 75225e2 this was the common case). Driving such a segment, the controller holds that h at 0
 (its row does not let it grow) with the set-point straight ahead along the row's gradient: the
 robot stops (v = 0 with the candidate's row active: README Planner, pocket-0). The segment's
 states every SPACING of B (at most `resolution`) are checked, and FINE more between two of them
