@@ -16,7 +16,6 @@ gets legs drawn until it is valid with the planning margins.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,9 +99,3 @@ def _slot(wall: np.ndarray, width: float) -> np.ndarray:
     lower = np.arange(2 * centre - edge, -SLOT_WALL - step, -step)
     ys = np.concatenate([lower, upper])
     return np.stack([np.full(len(ys), x), ys, np.full(len(ys), r)], axis=-1)
-
-
-def slot_width(obstacles: np.ndarray) -> float:
-    """Surface-to-surface width of a slot's opening (m): the widest gap between neighbours."""
-    ys, r = np.sort(obstacles[:, 1]), float(obstacles[0, 2])
-    return float(np.max(np.diff(ys)) - 2 * r) if len(ys) > 1 else math.inf
