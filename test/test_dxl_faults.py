@@ -8,6 +8,7 @@ process between two packets). Shutdown's default 0x34 (overload, electrical shoc
 turns the torque off by itself; an input voltage error (0x01) does not: then only the driver's
 "torque_off" action does.
 """
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -28,6 +29,12 @@ WHEELS = [1.0, 1.0, 1.0, 1.0]
 def bus(tmp_path: Path) -> Iterator[Emulator]:
     with emulated_bus(tmp_path, shafts=LEG_SHAFTS) as emulator:  # legs where one reading is one angle
         yield emulator
+
+
+def set_register(emulator: Emulator, dxl_id: int, reg: ct.Register, value: int) -> None:
+    """A register changed in place, without the restart of Emulator.poke."""
+    with emulator.lock:
+        emulator.servos[dxl_id].table[reg.address:reg.end] = value.to_bytes(reg.size, "little")
 
 
 def new_chain(emulator: Emulator, logs: list[str]) -> ServoChain:
@@ -146,4 +153,80 @@ def test_a_silence_of_over_half_the_bus_watchdog_is_rearmed_before_the_next_goal
             break
     assert written, bus.rejected_writes[-3:]
     assert all(bus.value(i, ct.BUS_WATCHDOG) in ARMED for i in range(1, 7))
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_a_servo_missing_at_a_lenient_start_is_logged_once_by_name(tmp_path: Path) -> None:
+    """connect(strict=False) with servo ID 3 absent: the others start, ID 3 is marked missing with
+    one error that names it (an operator must learn it at start-up), and a recover() while it is
+    still absent does not log it again."""
+    with emulated_bus(tmp_path, ids=[1, 2, 4, 5, 6], shafts=LEG_SHAFTS) as emulator:
+        logs: list[str] = []
+        chain = ServoChain(chain_config(emulator.port), lambda level, msg: logs.append(f"[{level}] {msg}"))
+        chain.connect(strict=False)
+        assert [st.responding for st in chain.status] == [True, True, False, True, True, True]
+        assert chain.status[2].message.startswith("not responding: ")
+        missing = [m for m in logs if "servo ID 3 (wheel3) not responding" in m]
+        assert len(missing) == 1 and missing[0].startswith("[error] "), logs
+        chain.recover()
+        assert len([m for m in logs if "servo ID 3 (wheel3) not responding" in m]) == 1
+        chain.shutdown(keep_leg_torque=False)
+
+
+def test_a_lasting_hardware_error_is_rebooted_again_after_a_second(bus: Emulator) -> None:
+    """The reboot action reboots a servo with a hardware error at most once a second: an error
+    that comes back 1.5 s after the last reboot (last_reboot set back: no wall-clock wait) is
+    rebooted again, each reboot counted once and logged as a warning."""
+    logs: list[str] = []
+    chain = new_chain(bus, logs)
+    chain.hardware_error_action = "reboot"
+    st = chain.status[2]
+    for reboots in (1, 2):
+        bus.set_hardware_error(3, 0x20)  # overload: the servo turns its torque off
+        st.last_reboot = min(st.last_reboot, time.monotonic() - 1.5)
+        assert cycle_until(chain, lambda r=reboots: st.reboots >= r, health=1, cycles=20), logs[-3:]
+        assert st.reboots == reboots and st.responding
+        assert logs.count("[warn] rebooting servo ID 3 (wheel3) after hardware error") == reboots
+    assert bus.value(3, ct.HARDWARE_ERROR_STATUS) == 0 and bus.value(3, ct.TORQUE_ENABLE) == 1
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_a_reboot_whose_reinitialisation_fails_marks_the_servo_missing(bus: Emulator) -> None:
+    """After the reboot the servo answers as another model (its Model Number poked): the
+    re-initialisation fails, the cycle does not raise, and the servo is marked missing with the
+    reason, logged once as an error."""
+    logs: list[str] = []
+    chain = new_chain(bus, logs)
+    chain.hardware_error_action = "reboot"
+    set_register(bus, 3, ct.MODEL_NUMBER, 1060)  # XL430-W250's
+    bus.set_hardware_error(3, 0x20)
+    assert cycle_until(chain, lambda: not chain.status[2].responding, health=1, cycles=20), logs[-3:]
+    assert chain.status[2].reboots == 1
+    assert chain.status[2].message.startswith("not responding: re-initialisation after reboot failed: ")
+    assert "is model 1060" in chain.status[2].message
+    errors = [m for m in logs if m.startswith("[error] servo ID 3 (wheel3) not responding: re-init")]
+    assert len(errors) == 1, logs[-3:]
+    assert all(chain.status[j].responding for j in (0, 1, 3, 4, 5))
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_a_torque_off_without_a_status_is_counted_and_logged(bus: Emulator) -> None:
+    """The torque_off action on a servo that answers reads but not writes (Status Return Level 1,
+    e-Manual 68: the status of a read only): its torque goes off, and the lost status adds one to
+    its packet errors (one already, from a dropped status) and is logged as a warning. The
+    watchdog is 2.5 s so that no re-arm (a write) runs unless the cycles are 1.25 s apart."""
+    logs: list[str] = []
+    chain = ServoChain(chain_config(bus.port, watchdog_ms=2500), lambda level, msg: logs.append(f"[{level}] {msg}"))
+    chain.connect(strict=True)
+    st = chain.status[2]
+    bus.drop_status(1, 3)  # the next cycle's sync read loses servo 3's status: retried
+    chain.cycle(np.array(WHEELS), None)
+    assert st.packet_errors == 1 and st.responding
+    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 1)
+    bus.set_hardware_error(3, 0x01)  # input voltage: not in Shutdown, the driver turns it off
+    assert cycle_until(chain, lambda: st.hardware_error == 0x01, health=1, cycles=20)
+    assert wait_for(lambda: bus.value(3, ct.TORQUE_ENABLE) == 0, 10.0)
+    assert st.packet_errors == 2
+    assert [m for m in logs if m.startswith("[warn] ") and "ID 3" in m], logs[-3:]
+    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 2)
     chain.shutdown(keep_leg_torque=False)
