@@ -17,6 +17,7 @@ import pytest
 from dxl_fixtures import LEG_SHAFTS, chain_config, emulated_bus, wait_for
 
 from mirrax_control.dynamixel import control_table as ct
+from mirrax_control.dynamixel.bus import BusError, PortLost
 from mirrax_control.dynamixel.chain import ServoChain
 from mirrax_control.dynamixel.emulator import Emulator
 
@@ -113,12 +114,14 @@ def test_torque_off_and_on(bus: Emulator) -> None:
     chain.shutdown(keep_leg_torque=False)
 
 
-@pytest.mark.parametrize(("action", "torque"), [("torque_off", 0), ("report", 1)])
+@pytest.mark.parametrize(("action", "torque"), [("torque_off", 0), ("report", 1), (None, 0)])
 def test_an_input_voltage_error_turns_the_torque_off_only_by_the_torque_off_action(
-        bus: Emulator, action: str, torque: int) -> None:
+        bus: Emulator, action: str | None, torque: int) -> None:
+    """None: the chain's default action, torque_off (driver.yaml's on_hardware_error too)."""
     logs: list[str] = []
     chain = new_chain(bus, logs)
-    chain.hardware_error_action = action
+    if action is not None:
+        chain.hardware_error_action = action
     bus.set_hardware_error(3, 0x01)
     assert bus.value(3, ct.TORQUE_ENABLE) == 1  # not in Shutdown 0x34: the servo keeps its torque
     assert cycle_until(chain, lambda: chain.status[2].hardware_error == 0x01, health=1)
@@ -229,4 +232,93 @@ def test_a_torque_off_without_a_status_is_counted_and_logged(bus: Emulator) -> N
     assert st.packet_errors == 2
     assert [m for m in logs if m.startswith("[warn] ") and "ID 3" in m], logs[-3:]
     set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 2)
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_the_health_read_in_e_manual_units_only_when_asked(bus: Emulator) -> None:
+    """health 2 reads Present Current (2.69 mA), Present Input Voltage (0.1 V) and Present
+    Temperature (1 deg C), e-Manual 126, 144, 146; health 0 and 1 do not."""
+    chain = new_chain(bus, [])
+    set_register(bus, 1, ct.PRESENT_INPUT_VOLTAGE, 118)
+    set_register(bus, 1, ct.PRESENT_TEMPERATURE, 47)
+    assert cycle_until(chain, lambda: bus.value(1, ct.PRESENT_VELOCITY) == WHEEL_1_RAD_S, health=0)
+    chain.cycle(np.array(WHEELS), None, 1)
+    st = chain.status[0]
+    assert np.isnan([st.voltage, st.temperature, st.current]).all()
+    chain.cycle(np.array(WHEELS), None, 2)
+    assert st.voltage == pytest.approx(11.8) and st.temperature == 47.0
+    current = bus.value(1, ct.PRESENT_CURRENT)  # the emulator's load model: Present Velocity // 4
+    assert current == WHEEL_1_RAD_S // 4 and st.current == pytest.approx(current * 2.69e-3)
+    assert chain.status[4].voltage == pytest.approx(12.0) and chain.status[4].temperature == 35.0  # initial values
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_a_silent_servo_is_missing_after_exactly_max_missed_cycles(bus: Emulator) -> None:
+    """Each cycle with servo ID 3 silent: the sync read fails twice (retries 2, two packet errors),
+    then its own read fails (one more, one miss); missing after max_missed = 3 such cycles, not
+    2. A miss followed by an answer resets the count. 2.5 s watchdog: no re-arm writes in between."""
+    chain = ServoChain(chain_config(bus.port, watchdog_ms=2500), lambda level, msg: None)
+    chain.connect(strict=True)
+    st = chain.status[2]
+    assert chain.retries == 0 and st.packet_errors == 0 and st.misses == 0
+    bus.drop_status(3, 3)  # both sync reads and its own read
+    chain.cycle(np.array(WHEELS), None)
+    assert chain.retries == 2 and st.packet_errors == 3 and st.misses == 1
+    bus.drop_status(2, 3)  # both sync reads; its own read answers
+    chain.cycle(np.array(WHEELS), None)
+    assert chain.retries == 4 and st.packet_errors == 5 and st.misses == 0 and st.responding
+    bus.silence(3)
+    for cycle in (1, 2, 3):
+        chain.cycle(np.array(WHEELS), None)
+        assert st.misses == cycle and st.packet_errors == 5 + 3 * cycle
+        assert st.responding == (cycle < 3)
+    bus.silence(3, False)
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_lost_start_up_statuses_are_retried_then_fail_naming_the_servo(tmp_path: Path) -> None:
+    """connect retries a servo's initialisation INIT_ATTEMPTS = 3 times: two lost statuses of
+    servo ID 3 cost nothing; a servo that never answers fails a strict start naming it, and no
+    torque is left on."""
+    with emulated_bus(tmp_path, shafts=LEG_SHAFTS) as emulator:
+        chain = ServoChain(chain_config(emulator.port), lambda level, msg: None)
+        emulator.drop_status(2, 3)
+        chain.connect(strict=True)
+        assert all(st.responding and st.message == "OK" for st in chain.status)
+        chain.shutdown(keep_leg_torque=False)
+        emulator.silence(3)
+        chain = ServoChain(chain_config(emulator.port), lambda level, msg: None)
+        with pytest.raises(BusError, match="servo ID 3"):
+            chain.connect(strict=True)
+        assert [emulator.value(i, ct.TORQUE_ENABLE) for i in (1, 2, 4, 5, 6)] == [0] * 5
+        assert chain.bus is None and not chain.connected
+
+
+def test_a_chain_before_connect_and_after_disconnect(bus: Emulator) -> None:
+    """Before connect: not connected, a cycle raises PortLost naming the port, shutdown does
+    nothing; six joints; a config without six ids is refused."""
+    logs: list[str] = []
+    chain = ServoChain(chain_config(bus.port), lambda level, msg: logs.append(msg))
+    assert chain.connected is False and chain.retries == 0
+    with pytest.raises(PortLost, match=f"port {bus.port} is not open"):
+        chain.cycle(np.array(WHEELS), None)
+    chain.shutdown(keep_leg_torque=False)
+    assert logs == []
+    chain.connect(strict=True)
+    assert chain.connected is True
+    chain.cycle(np.array(WHEELS), None)
+    assert chain.position.shape == chain.velocity.shape == (6,)
+    chain.shutdown(keep_leg_torque=False)
+    assert chain.connected is False and chain.bus is None
+    with pytest.raises(ValueError):
+        ServoChain(chain_config(bus.port, ids=(1, 2, 3, 4, 5)), lambda level, msg: None)
+
+
+def test_a_leg_profile_velocity_never_rounds_to_zero(bus: Emulator) -> None:
+    """Profile Velocity 0 is no limit at all (e-Manual 112): a leg velocity of 0.001 rad/s
+    (0.003 rad/s of motor, 0.125 units of 0.229 rpm) is sent as 1, the slowest profile."""
+    chain = ServoChain(chain_config(bus.port, leg_velocity=0.001), lambda level, msg: None)
+    chain.connect(strict=True)
+    assert [bus.value(i, ct.PROFILE_VELOCITY) for i in (5, 6)] == [1, 1]
+    assert [bus.value(i, ct.VELOCITY_LIMIT) for i in (5, 6)] == [1, 1]
     chain.shutdown(keep_leg_torque=False)

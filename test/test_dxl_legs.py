@@ -152,6 +152,7 @@ def test_power_loss_while_running(bus: Emulator) -> None:
     assert drive(chain, targets, lambda: np.allclose(chain.position[4:], targets, atol=0.005))
     bus.power_cycle(5)  # same place: only the RAM marker tells
     assert drive(chain, targets, lambda: bus.value(5, ct.TORQUE_ENABLE) == 1, health=1)
+    assert "[warn] servo ID 5 (phi1) restarted: its RAM was reset (power loss); re-initialising" in logs
     assert chain.position[4] == pytest.approx(0.3, abs=0.005) and chain.status[4].responding
     bus.power_cycle(5, shaft_ticks(0.9, 0))  # turned by hand 0.6 rad (> P/4) while off
     assert drive(chain, targets, lambda: not chain.status[4].responding, health=1), logs[-5:]
