@@ -279,24 +279,25 @@ def test_a_silent_servo_is_missing_after_exactly_max_missed_cycles(bus: Emulator
 def test_lost_start_up_statuses_are_retried_then_fail_naming_the_servo(tmp_path: Path) -> None:
     """connect retries a servo's initialisation INIT_ATTEMPTS = 3 times: two lost statuses of
     servo ID 3 cost nothing; a servo that never answers fails a strict start naming it, and no
-    torque is left on."""
+    torque is left on (the legs' included: ID 6 is the last to start)."""
     with emulated_bus(tmp_path, shafts=LEG_SHAFTS) as emulator:
         chain = ServoChain(chain_config(emulator.port), lambda level, msg: None)
         emulator.drop_status(2, 3)
         chain.connect(strict=True)
         assert all(st.responding and st.message == "OK" for st in chain.status)
         chain.shutdown(keep_leg_torque=False)
-        emulator.silence(3)
+        emulator.silence(6)
         chain = ServoChain(chain_config(emulator.port), lambda level, msg: None)
-        with pytest.raises(BusError, match="servo ID 3"):
+        with pytest.raises(BusError, match="servo ID 6"):
             chain.connect(strict=True)
-        assert [emulator.value(i, ct.TORQUE_ENABLE) for i in (1, 2, 4, 5, 6)] == [0] * 5
+        assert [emulator.value(i, ct.TORQUE_ENABLE) for i in (1, 2, 3, 4, 5)] == [0] * 5
         assert chain.bus is None and not chain.connected
 
 
 def test_a_chain_before_connect_and_after_disconnect(bus: Emulator) -> None:
     """Before connect: not connected, a cycle raises PortLost naming the port, shutdown does
-    nothing; six joints; a config without six ids is refused."""
+    nothing; connected, the servos answer at once; six joints; a config without six ids is
+    refused."""
     logs: list[str] = []
     chain = ServoChain(chain_config(bus.port), lambda level, msg: logs.append(msg))
     assert chain.connected is False and chain.retries == 0
@@ -306,6 +307,8 @@ def test_a_chain_before_connect_and_after_disconnect(bus: Emulator) -> None:
     assert logs == []
     chain.connect(strict=True)
     assert chain.connected is True
+    # Return Delay Time 0: the status at once (the factory's 250 is 500 us of every transfer)
+    assert [bus.value(i, ct.RETURN_DELAY_TIME) for i in range(1, 7)] == [0] * 6
     chain.cycle(np.array(WHEELS), None)
     assert chain.position.shape == chain.velocity.shape == (6,)
     chain.shutdown(keep_leg_torque=False)
@@ -321,4 +324,24 @@ def test_a_leg_profile_velocity_never_rounds_to_zero(bus: Emulator) -> None:
     chain.connect(strict=True)
     assert [bus.value(i, ct.PROFILE_VELOCITY) for i in (5, 6)] == [1, 1]
     assert [bus.value(i, ct.VELOCITY_LIMIT) for i in (5, 6)] == [1, 1]
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_a_failed_watchdog_rearm_is_counted_and_logged(bus: Emulator) -> None:
+    """The re-arm after a silence (last_io set back past half the watchdog) on a servo that does
+    not answer writes (Status Return Level 1): one packet error more (one already, from a dropped
+    status) and a warning; the cycle goes on."""
+    logs: list[str] = []
+    chain = new_chain(bus, logs)
+    st = chain.status[2]
+    bus.drop_status(1, 3)
+    chain.cycle(np.array(WHEELS), None)
+    assert st.packet_errors == 1
+    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 1)
+    chain.last_io -= chain.cfg.watchdog_ms / 1000.0
+    warnings = len(logs)
+    chain.cycle(np.array(WHEELS), None)
+    assert st.packet_errors == 2 and st.responding
+    assert [m for m in logs[warnings:] if m.startswith("[warn] ") and "servo ID 3" in m], logs[warnings:]
+    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 2)
     chain.shutdown(keep_leg_torque=False)

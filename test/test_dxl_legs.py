@@ -222,26 +222,26 @@ def test_a_bus_watchdog_that_ran_out_unnoticed_is_rearmed(bus: Emulator) -> None
 def test_position_mode_legs_get_their_joint_limits_as_position_limits(tmp_path: Path) -> None:
     """Operating Mode 3 (position, one turn: 0..4095 ticks): the servo itself clamps to Min/Max
     Position Limit, which the chain writes from leg_min/leg_max. Gear 1 and the range [0.5, 2.5]
-    rad (phi2 mirrored) keep the legs within one turn: 0.5 rad = 325.9 ticks, 2.5 rad = 1629.7
-    ticks (4096 / 2 pi a rad); phi2 at -2.5..-0.5 rad on a servo mounted the other way round is
-    the same 326..1630."""
+    rad for phi1, [-2.4, -0.5] for phi2, keep the legs within one turn: 0.5 rad = 325.9 ticks,
+    2.5 rad = 1629.7 ticks, 2.4 rad = 1564.5 (4096 / 2 pi a rad); phi2 on a servo mounted the
+    other way round is at 326..1565 (each leg its own limits)."""
     scales = (*(JointScale(1, 3.0, 0.0) for _ in range(4)), JointScale(1, 1.0, 0.0), JointScale(-1, 1.0, 0.0))
     at_1_5_rad = 1.5 * 4096 / (2 * math.pi)  # both legs start at |phi| = 1.5 rad: 977.8 ticks
     with emulated_bus(tmp_path, shafts={5: at_1_5_rad, 6: at_1_5_rad}) as emulator:
         chain = ServoChain(chain_config(emulator.port, scales=scales, leg_mode=ct.MODE_POSITION,
-                                        leg_min=(0.5, -2.5), leg_max=(2.5, -0.5)), lambda *_: None)
+                                        leg_min=(0.5, -2.4), leg_max=(2.5, -0.5)), lambda *_: None)
         chain.connect(strict=True)
-        for i in (5, 6):
+        for i, limits in ((5, (326, 1630)), (6, (326, 1565))):
             assert emulator.value(i, ct.OPERATING_MODE) == ct.MODE_POSITION
-            assert (emulator.value(i, ct.MIN_POSITION_LIMIT), emulator.value(i, ct.MAX_POSITION_LIMIT)) == (326, 1630)
+            assert (emulator.value(i, ct.MIN_POSITION_LIMIT), emulator.value(i, ct.MAX_POSITION_LIMIT)) == limits
         np.testing.assert_allclose(chain.position[4:6], [1.5, -1.5], atol=TICK * 3)
-        # clamped by the chain too: 1630 ticks both. Cycles (with the health read that re-arms a
+        # clamped by the chain too: 1630 and 1565 ticks. Cycles (with the health read that re-arms a
         # bus watchdog) until written: a stall of this busy process can trip the watchdog first
         def goals() -> list[int]:
             return [emulator.value(5, ct.GOAL_POSITION), emulator.value(6, ct.GOAL_POSITION)]
         for _ in range(50):
             chain.cycle(np.zeros(4), [9.0, -9.0], health=1)
-            if goals() == [1630, 1630]:
+            if goals() == [1630, 1565]:
                 break
-        assert goals() == [1630, 1630]
+        assert goals() == [1630, 1565]
         chain.shutdown(keep_leg_torque=False)

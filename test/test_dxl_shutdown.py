@@ -1,4 +1,6 @@
 """Shutdown after a SIGINT that lands inside a bus transfer: the wheels stop, torque goes off.
+And shutdown's own steps: legs that keep their torque, lost statuses retried, a servo that does
+not answer.
 
 The KeyboardInterrupt is raised the way SIGINT raises it in driver_node (a Python signal handler
 in the main thread, between two bytecodes of whatever runs), here from SIGALRM at a random
@@ -12,6 +14,7 @@ import traceback
 from pathlib import Path
 
 import numpy as np
+import pytest
 from dxl_fixtures import IDS, LEG_SHAFTS, chain_config, emulated_bus
 
 from mirrax_control.dynamixel import control_table as ct
@@ -72,3 +75,56 @@ def test_shutdown_after_an_interrupted_transfer_stops_wheels_and_releases_torque
     print(f"\n{RUNS} of {RUNS} interrupted runs shut down cleanly; {inside_sdk} interrupts landed "
           "inside a dynamixel_sdk transfer")
     assert inside_sdk >= RUNS // 2  # the test exercises what it claims
+
+
+def slave_fds(path: str) -> int:
+    """How many descriptors of this process hold the pty's slave end open (the emulator's and
+    the chain's port)."""
+    count = 0
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            count += os.readlink(f"/proc/self/fd/{fd}") == path
+        except OSError:  # closed meanwhile
+            continue
+    return count
+
+
+@pytest.fixture
+def chain_on_bus(tmp_path: Path):
+    with emulated_bus(tmp_path, shafts=LEG_SHAFTS) as emulator:
+        logs: list[str] = []
+        chain = ServoChain(chain_config(emulator.port), lambda level, msg: logs.append(f"[{level}] {msg}"))
+        chain.connect(strict=True)
+        for _ in range(3):
+            chain.cycle(np.ones(4), None)
+        yield emulator, chain, logs
+
+
+def test_shutdown_keeping_the_legs_torque_turns_only_their_watchdog_off(chain_on_bus) -> None:
+    """keep_leg_torque: wheels zero and limp; the legs hold (torque on) with Bus Watchdog 0, so
+    that the silence after the driver's exit does not trip it; the port closed."""
+    emulator, chain, logs = chain_on_bus
+    held = slave_fds(emulator.slave_name)
+    chain.shutdown(keep_leg_torque=True)
+    assert [emulator.value(i, ct.GOAL_VELOCITY) for i in (1, 2, 3, 4)] == [0] * 4
+    assert [emulator.value(i, ct.TORQUE_ENABLE) for i in IDS] == [0, 0, 0, 0, 1, 1]
+    assert [emulator.value(i, ct.BUS_WATCHDOG) for i in (5, 6)] == [0, 0]
+    assert [emulator.value(i, ct.BUS_WATCHDOG) for i in (1, 2, 3, 4)] != [0] * 4  # left armed
+    assert chain.bus is None and not chain.connected and not any(st.responding for st in chain.status)
+    assert slave_fds(emulator.slave_name) == held - 1 and not [m for m in logs if m.startswith("[warn]")]
+
+
+def test_shutdown_retries_a_lost_status_and_goes_on_past_a_silent_servo(chain_on_bus) -> None:
+    """Each step is tried up to 3 times: two lost statuses of servo 2's torque-off cost nothing
+    (no warning); servo 3 silent fails its step once, logged, and every other servo is still
+    released and the port closed."""
+    emulator, chain, logs = chain_on_bus
+    held = slave_fds(emulator.slave_name)
+    emulator.drop_status(2, 2)
+    emulator.silence(3)
+    chain.shutdown(keep_leg_torque=False)
+    warnings = [m for m in logs if m.startswith("[warn]")]
+    assert len(warnings) == 1 and warnings[0].startswith("[warn] shutdown: torque off of ID 3 failed: "), warnings
+    assert [emulator.value(i, ct.TORQUE_ENABLE) for i in (1, 2, 4, 5, 6)] == [0] * 5
+    assert [emulator.value(i, ct.GOAL_VELOCITY) for i in (1, 2, 4)] == [0] * 3
+    assert chain.bus is None and not chain.connected and slave_fds(emulator.slave_name) == held - 1
