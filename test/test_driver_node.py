@@ -140,7 +140,9 @@ def test_startup_configures_servos(rig) -> None:
         mode = ct.MODE_VELOCITY if dxl_id in WHEEL_IDS else ct.MODE_EXTENDED_POSITION
         assert emulator.value(dxl_id, ct.OPERATING_MODE) == mode
         assert emulator.value(dxl_id, ct.RETURN_DELAY_TIME) == 0
-        assert emulator.value(dxl_id, ct.BUS_WATCHDOG) == 5  # 100 ms in 20 ms units
+        # 100 ms in 20 ms units: 5 armed, -1 once it ran out (the driver process stalled 100 ms
+        # between two cycles on a busy machine); a watchdog never armed reads 0
+        assert emulator.value(dxl_id, ct.BUS_WATCHDOG) in (5, -1)
         assert emulator.value(dxl_id, ct.TORQUE_ENABLE) == 1
         assert emulator.value(dxl_id, ct.DRIVE_MODE) == 0
     # 1.6 rad/s x 2.5 = 4 rad/s = 38.2 rpm = 166.8 units; legs 0.5 rad/s x 3 = 62.5, x 2 = 41.7

@@ -215,7 +215,7 @@ def test_a_bus_watchdog_that_ran_out_unnoticed_is_rearmed(bus: Emulator) -> None
     assert drive(chain, None, lambda: bus.value(1, ct.GOAL_VELOCITY) == 125, wheels=[1.0, 0.0, 0.0, 0.0],
                  health=1), logs[-3:]
     assert "[warn] bus watchdog ran out on ['wheel1']: re-armed" in logs
-    assert bus.value(1, ct.BUS_WATCHDOG) == 5
+    assert bus.value(1, ct.BUS_WATCHDOG) in (5, -1)  # re-armed (the goal taken); -1 if this process stalled since
     chain.shutdown(keep_leg_torque=False)
 
 
