@@ -272,6 +272,8 @@ def test_a_silent_servo_is_missing_after_exactly_max_missed_cycles(bus: Emulator
         chain.cycle(np.array(WHEELS), None)
         assert st.misses == cycle and st.packet_errors == 5 + 3 * cycle
         assert st.responding == (cycle < 3)
+    # the reason: the last read's error, e-Manual words through the SDK
+    assert st.message.startswith("not responding: read of ") and "from servo ID 3: " in st.message, st.message
     bus.silence(3, False)
     chain.shutdown(keep_leg_torque=False)
 
