@@ -8,6 +8,7 @@ process between two packets). Shutdown's default 0x34 (overload, electrical shoc
 turns the torque off by itself; an input voltage error (0x01) does not: then only the driver's
 "torque_off" action does.
 """
+import re
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -20,6 +21,7 @@ from mirrax_control.dynamixel import control_table as ct
 from mirrax_control.dynamixel.bus import BusError, PortLost
 from mirrax_control.dynamixel.chain import ServoChain
 from mirrax_control.dynamixel.emulator import Emulator
+from mirrax_control.dynamixel.units import JointScale
 
 WHEEL_1_RAD_S = 125
 ARMED = (5, -1)  # Bus Watchdog 100 ms, or run out since
@@ -237,8 +239,10 @@ def test_a_torque_off_without_a_status_is_counted_and_logged(bus: Emulator) -> N
 
 def test_the_health_read_in_e_manual_units_only_when_asked(bus: Emulator) -> None:
     """health 2 reads Present Current (2.69 mA), Present Input Voltage (0.1 V) and Present
-    Temperature (1 deg C), e-Manual 126, 144, 146; health 0 and 1 do not."""
-    chain = new_chain(bus, [])
+    Temperature (1 deg C), e-Manual 126, 144, 146; health 0 and 1 do not. 2.5 s watchdog: a stall
+    of this process must not stop the wheel (and its current) before the read."""
+    chain = ServoChain(chain_config(bus.port, watchdog_ms=2500), lambda level, msg: None)
+    chain.connect(strict=True)
     set_register(bus, 1, ct.PRESENT_INPUT_VOLTAGE, 118)
     set_register(bus, 1, ct.PRESENT_TEMPERATURE, 47)
     assert cycle_until(chain, lambda: bus.value(1, ct.PRESENT_VELOCITY) == WHEEL_1_RAD_S, health=0)
@@ -272,7 +276,7 @@ def test_a_silent_servo_is_missing_after_exactly_max_missed_cycles(bus: Emulator
         chain.cycle(np.array(WHEELS), None)
         assert st.misses == cycle and st.packet_errors == 5 + 3 * cycle
         assert st.responding == (cycle < 3)
-    # the reason: the last read's error, e-Manual words through the SDK
+    # the reason: the last read's error, as the SDK words it
     assert st.message.startswith("not responding: read of ") and "from servo ID 3: " in st.message, st.message
     bus.silence(3, False)
     chain.shutdown(keep_leg_torque=False)
@@ -298,17 +302,20 @@ def test_lost_start_up_statuses_are_retried_then_fail_naming_the_servo(tmp_path:
 
 def test_a_chain_before_connect_and_after_disconnect(bus: Emulator) -> None:
     """Before connect: not connected, a cycle raises PortLost naming the port, shutdown does
-    nothing; connected, the servos answer at once; six joints; a config without six ids is
-    refused."""
+    nothing; connected, the servos answer at once and a status is waited for as long as the
+    cycle's margin says; six joints; a config without six ids is refused."""
     logs: list[str] = []
     chain = ServoChain(chain_config(bus.port), lambda level, msg: logs.append(msg))
     assert chain.connected is False and chain.retries == 0
-    with pytest.raises(PortLost, match=f"port {bus.port} is not open"):
+    with pytest.raises(PortLost, match=re.escape(f"port {bus.port} is not open")):
         chain.cycle(np.array(WHEELS), None)
     chain.shutdown(keep_leg_torque=False)
     assert logs == []
     chain.connect(strict=True)
     assert chain.connected is True
+    # the status timeout of every cycle after the start: 10 bits a byte at 1 Mbaud = 0.01 ms a
+    # byte, no USB latency on a pty, the 200 ms margin (not the start's init margin)
+    assert chain.bus.status_timeout_ms(11) == pytest.approx(11 * 0.01 + 0.0 + 200.0)
     # Return Delay Time 0: the status at once (the factory's 250 is 500 us of every transfer)
     assert [bus.value(i, ct.RETURN_DELAY_TIME) for i in range(1, 7)] == [0] * 6
     chain.cycle(np.array(WHEELS), None)
@@ -346,4 +353,15 @@ def test_a_failed_watchdog_rearm_is_counted_and_logged(bus: Emulator) -> None:
     assert st.packet_errors == 2 and st.responding
     assert [m for m in logs[warnings:] if m.startswith("[warn] ") and "servo ID 3" in m], logs[warnings:]
     set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 2)
+    chain.shutdown(keep_leg_torque=False)
+
+
+def test_each_leg_gets_the_profile_velocity_of_its_own_gear(bus: Emulator) -> None:
+    """leg_velocity 0.5 rad/s: gear 3 turns the motor at 1.5 rad/s = 14.32 rpm = 62.5 units of
+    0.229 rpm (63), gear 2 at 1.0 rad/s = 9.55 rpm = 41.7 units (42), as test_driver_node's rig."""
+    scales = (*(JointScale(1, 3.0, 0.0) for _ in range(5)), JointScale(1, 2.0, 0.0))
+    chain = ServoChain(chain_config(bus.port, scales=scales), lambda level, msg: None)
+    chain.connect(strict=True)
+    assert [bus.value(i, ct.PROFILE_VELOCITY) for i in (5, 6)] == [63, 42]
+    assert [bus.value(i, ct.VELOCITY_LIMIT) for i in (5, 6)] == [63, 42]
     chain.shutdown(keep_leg_torque=False)

@@ -207,7 +207,7 @@ def test_a_bus_watchdog_that_ran_out_unnoticed_is_rearmed(bus: Emulator) -> None
     """A stall inside a cycle can trip a servo's watchdog while the driver's own gap check sees
     nothing; the servo then refuses every goal until the 5 Hz health read re-arms it."""
     logs: list[str] = []
-    chain = new_chain(bus, logs)
+    chain = new_chain(bus, logs, watchdog_ms=2500)  # no trip or gap re-arm but the planted one
     chain.connect(strict=True)
     with bus.lock:  # wheel1 in bus watchdog error (Bus Watchdog reads -1, goals refused)
         bus.servos[1].table[ct.BUS_WATCHDOG.address] = 0xFF
@@ -215,7 +215,7 @@ def test_a_bus_watchdog_that_ran_out_unnoticed_is_rearmed(bus: Emulator) -> None
     assert drive(chain, None, lambda: bus.value(1, ct.GOAL_VELOCITY) == 125, wheels=[1.0, 0.0, 0.0, 0.0],
                  health=1), logs[-3:]
     assert "[warn] bus watchdog ran out on ['wheel1']: re-armed" in logs
-    assert bus.value(1, ct.BUS_WATCHDOG) in (5, -1)  # re-armed (the goal taken); -1 if this process stalled since
+    assert bus.value(1, ct.BUS_WATCHDOG) == 125  # re-armed: 2500 ms in 20 ms units
     chain.shutdown(keep_leg_torque=False)
 
 

@@ -68,10 +68,14 @@ class DxlPort(PortHandler):
         self.latency_ms = latency_ms
         self.margin_ms = margin_ms
 
+    def timeout_ms(self, packet_length: int) -> float:
+        """The wait for a status of `packet_length` bytes: their transmission, the USB latency
+        both ways, the margin."""
+        return self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms + self.margin_ms
+
     def setPacketTimeout(self, packet_length: int) -> None:  # SDK method name
         self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = (self.tx_time_per_byte * packet_length + 2.0 * self.latency_ms
-                               + self.margin_ms)
+        self.packet_timeout = self.timeout_ms(packet_length)
 
 
 class DxlBus:
@@ -85,6 +89,9 @@ class DxlBus:
 
     def set_timeout_margin(self, margin_ms: float) -> None:
         self._port.margin_ms = margin_ms
+
+    def status_timeout_ms(self, packet_length: int) -> float:
+        return self._port.timeout_ms(packet_length)
 
     def open(self) -> None:
         try:
