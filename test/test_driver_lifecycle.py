@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from dxl_fixtures import LEG_SHAFTS, DriverProcess, emulated_bus
+from dxl_fixtures import LEG_SHAFTS, DriverProcess, emulated_bus, wait_for
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.qos import qos_profile_sensor_data
@@ -96,7 +96,10 @@ def test_transitions_do_what_they_say(tmp_path: Path) -> None:
 
         assert client.transition(Transition.TRANSITION_ACTIVATE), driver.output()
         assert client.state() == "active"
-        assert registers(emulator, ct.TORQUE_ENABLE) == [1] * 6
+        # a servo whose start lost a status on the busy machine is started again by recover()
+        # within a second (the driver's own rule): a bounded wait
+        assert wait_for(lambda: registers(emulator, ct.TORQUE_ENABLE) == [1] * 6, 10.0, spin=r.spin_for), \
+            registers(emulator, ct.TORQUE_ENABLE)
         assert client.drive(lambda: all(v != 0 for v in registers(emulator, ct.GOAL_VELOCITY, WHEEL_IDS))
                             and len(client.joints.messages) > count)
 

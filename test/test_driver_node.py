@@ -225,16 +225,29 @@ def test_out_of_limit_wheel_commands_are_clamped(rig) -> None:
 
 
 def test_stale_commands_stop_wheels(rig) -> None:
+    """One command alone, so that the stop can only be its own timeout's: not before
+    command_timeout (0.2 s) after it was published (the driver ages it from its publish stamp),
+    whatever the load. A stall that lets it go stale before the driver writes it leaves the wheels
+    at zero: then another (bounded)."""
     emulator, _, probe = rig
-    assert probe.drive([1.0] * 4, None, lambda: emulator.value(1, ct.GOAL_VELOCITY) != 0, 10.0)
-    last = time.monotonic()
-    probe.wheel_pub.publish(Float64MultiArray(data=[1.0] * 4))
-    stopped = probe.wait(lambda: all(emulator.value(i, ct.GOAL_VELOCITY) == 0 for i in WHEEL_IDS), 10.0)
-    elapsed = time.monotonic() - last
-    print(f"\nwheels stopped {elapsed * 1000:.0f} ms after the last command (timeout 200 ms + 20 ms cycle)")
-    # the stop is the timeout's: not before command_timeout after the last command (the one
-    # before it left at most one drive period, 50 ms, earlier); how soon after is load-dependent
-    assert stopped and elapsed >= 0.2 - 0.05
+
+    def still() -> bool:
+        return all(emulator.value(i, ct.GOAL_VELOCITY) == 0 for i in WHEEL_IDS)
+
+    moved = False
+    for _ in range(5):
+        assert probe.wait(still, 10.0)
+        sent = time.monotonic()
+        probe.wheel_pub.publish(Float64MultiArray(data=[1.0] * 4))
+        moved = probe.wait(lambda: emulator.value(1, ct.GOAL_VELOCITY) != 0, 2.0)
+        if moved:
+            break
+    assert moved
+    stopped = probe.wait(still, 10.0)
+    elapsed = time.monotonic() - sent
+    print(f"\nwheels stopped {elapsed * 1000:.0f} ms after the command (timeout 200 ms + 20 ms cycle)")
+    # 5 ms: the driver's conversion of the publish stamp to its monotonic clock
+    assert stopped and elapsed >= 0.2 - 0.005
 
 
 def test_lost_and_corrupt_status_packets_are_retried(rig) -> None:
