@@ -38,6 +38,17 @@ def chain_config(port: str, **changes: Any) -> ChainConfig:
     return replace(default, **changes)
 
 
+def slave_fds(path: str, pid: int | str = "self") -> int:
+    """How many file descriptors of process `pid` hold `path` (the emulator's pty slave) open."""
+    count = 0
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            count += os.readlink(fd) == path
+        except OSError:  # closed meanwhile
+            continue
+    return count
+
+
 def wait_for(predicate: Callable[[], Any], timeout: float, poll: float = 0.01,
              spin: Callable[[float], None] | None = None) -> Any:
     """Poll `predicate` until truthy (returned) or `timeout` s pass (returns the last value)."""

@@ -4,10 +4,9 @@ what each transition did is read back from the emulator's registers and from the
 process's open files (the port). Domain ids 74-75."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-from dxl_fixtures import LEG_SHAFTS, DriverProcess, emulated_bus, wait_for
+from dxl_fixtures import LEG_SHAFTS, DriverProcess, emulated_bus, slave_fds, wait_for
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.qos import qos_profile_sensor_data
@@ -53,14 +52,7 @@ class Client:
 
 def port_open(driver: DriverProcess, emulator) -> bool:
     """The driver process has the emulator's pty open (its file descriptors, from /proc)."""
-    fds = Path(f"/proc/{driver.proc.pid}/fd")
-    targets = []
-    for fd in fds.iterdir():
-        try:
-            targets.append(os.readlink(fd))
-        except OSError:  # closed meanwhile
-            continue
-    return emulator.slave_name in targets
+    return slave_fds(emulator.slave_name, driver.proc.pid) > 0
 
 
 def registers(emulator, reg: ct.Register, ids=ALL_IDS) -> list[int]:

@@ -34,14 +34,10 @@ def bus(tmp_path: Path) -> Iterator[Emulator]:
         yield emulator
 
 
-def set_register(emulator: Emulator, dxl_id: int, reg: ct.Register, value: int) -> None:
-    """A register changed in place, without the restart of Emulator.poke."""
-    with emulator.lock:
-        emulator.servos[dxl_id].table[reg.address:reg.end] = value.to_bytes(reg.size, "little")
-
-
-def new_chain(emulator: Emulator, logs: list[str]) -> ServoChain:
-    chain = ServoChain(chain_config(emulator.port), lambda level, msg: logs.append(f"[{level}] {msg}"))
+def new_chain(emulator: Emulator, logs: list[str] | None = None, **changes: object) -> ServoChain:
+    """A chain on the emulator (chain_config with `changes`), connected; its log into `logs`."""
+    sink = [] if logs is None else logs
+    chain = ServoChain(chain_config(emulator.port, **changes), lambda level, msg: sink.append(f"[{level}] {msg}"))
     chain.connect(strict=True)
     return chain
 
@@ -148,9 +144,8 @@ def test_a_silence_of_over_half_the_bus_watchdog_is_rearmed_before_the_next_goal
     written = False
     for _ in range(5):  # bounded; a cycle that loses its core for 100 ms after the re-arm trips again
         chain.cycle(np.zeros(4), None)
-        with bus.lock:
-            for servo in bus.servos.values():
-                servo.table[ct.BUS_WATCHDOG.address] = 0xFF  # -1: ran out
+        for dxl_id in range(1, 7):
+            bus.set_register(dxl_id, ct.BUS_WATCHDOG, -1)  # ran out
         chain.last_io -= 0.6 * chain.cfg.watchdog_ms / 1000.0
         chain.cycle(np.array(WHEELS), None, health=0)
         if bus.value(1, ct.GOAL_VELOCITY) == WHEEL_1_RAD_S:
@@ -203,7 +198,7 @@ def test_a_reboot_whose_reinitialisation_fails_marks_the_servo_missing(bus: Emul
     logs: list[str] = []
     chain = new_chain(bus, logs)
     chain.hardware_error_action = "reboot"
-    set_register(bus, 3, ct.MODEL_NUMBER, 1060)  # XL430-W250's
+    bus.set_register(3, ct.MODEL_NUMBER, 1060)  # XL430-W250's
     bus.set_hardware_error(3, 0x20)
     assert cycle_until(chain, lambda: not chain.status[2].responding, health=1, cycles=20), logs[-3:]
     assert chain.status[2].reboots == 1
@@ -221,19 +216,18 @@ def test_a_torque_off_without_a_status_is_counted_and_logged(bus: Emulator) -> N
     its packet errors (one already, from a dropped status) and is logged as a warning. The
     watchdog is 2.5 s so that no re-arm (a write) runs unless the cycles are 1.25 s apart."""
     logs: list[str] = []
-    chain = ServoChain(chain_config(bus.port, watchdog_ms=2500), lambda level, msg: logs.append(f"[{level}] {msg}"))
-    chain.connect(strict=True)
+    chain = new_chain(bus, logs, watchdog_ms=2500)
     st = chain.status[2]
     bus.drop_status(1, 3)  # the next cycle's sync read loses servo 3's status: retried
     chain.cycle(np.array(WHEELS), None)
     assert st.packet_errors == 1 and st.responding
-    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 1)
+    bus.set_register(3, ct.STATUS_RETURN_LEVEL, 1)
     bus.set_hardware_error(3, 0x01)  # input voltage: not in Shutdown, the driver turns it off
     assert cycle_until(chain, lambda: st.hardware_error == 0x01, health=1, cycles=20)
     assert wait_for(lambda: bus.value(3, ct.TORQUE_ENABLE) == 0, 10.0)
     assert st.packet_errors == 2
     assert [m for m in logs if m.startswith("[warn] ") and "ID 3" in m], logs[-3:]
-    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 2)
+    bus.set_register(3, ct.STATUS_RETURN_LEVEL, 2)
     chain.shutdown(keep_leg_torque=False)
 
 
@@ -241,10 +235,9 @@ def test_the_health_read_in_e_manual_units_only_when_asked(bus: Emulator) -> Non
     """health 2 reads Present Current (2.69 mA), Present Input Voltage (0.1 V) and Present
     Temperature (1 deg C), e-Manual 126, 144, 146; health 0 and 1 do not. 2.5 s watchdog: a stall
     of this process must not stop the wheel (and its current) before the read."""
-    chain = ServoChain(chain_config(bus.port, watchdog_ms=2500), lambda level, msg: None)
-    chain.connect(strict=True)
-    set_register(bus, 1, ct.PRESENT_INPUT_VOLTAGE, 118)
-    set_register(bus, 1, ct.PRESENT_TEMPERATURE, 47)
+    chain = new_chain(bus, watchdog_ms=2500)
+    bus.set_register(1, ct.PRESENT_INPUT_VOLTAGE, 118)
+    bus.set_register(1, ct.PRESENT_TEMPERATURE, 47)
     assert cycle_until(chain, lambda: bus.value(1, ct.PRESENT_VELOCITY) == WHEEL_1_RAD_S, health=0)
     chain.cycle(np.array(WHEELS), None, 1)
     st = chain.status[0]
@@ -261,8 +254,7 @@ def test_a_silent_servo_is_missing_after_exactly_max_missed_cycles(bus: Emulator
     """Each cycle with servo ID 3 silent: the sync read fails twice (retries 2, two packet errors),
     then its own read fails (one more, one miss); missing after max_missed = 3 such cycles, not
     2. A miss followed by an answer resets the count. 2.5 s watchdog: no re-arm writes in between."""
-    chain = ServoChain(chain_config(bus.port, watchdog_ms=2500), lambda level, msg: None)
-    chain.connect(strict=True)
+    chain = new_chain(bus, watchdog_ms=2500)
     st = chain.status[2]
     assert chain.retries == 0 and st.packet_errors == 0 and st.misses == 0
     bus.drop_status(3, 3)  # both sync reads and its own read
@@ -329,8 +321,7 @@ def test_a_chain_before_connect_and_after_disconnect(bus: Emulator) -> None:
 def test_a_leg_profile_velocity_never_rounds_to_zero(bus: Emulator) -> None:
     """Profile Velocity 0 is no limit at all (e-Manual 112): a leg velocity of 0.001 rad/s
     (0.003 rad/s of motor, 0.125 units of 0.229 rpm) is sent as 1, the slowest profile."""
-    chain = ServoChain(chain_config(bus.port, leg_velocity=0.001), lambda level, msg: None)
-    chain.connect(strict=True)
+    chain = new_chain(bus, leg_velocity=0.001)
     assert [bus.value(i, ct.PROFILE_VELOCITY) for i in (5, 6)] == [1, 1]
     assert [bus.value(i, ct.VELOCITY_LIMIT) for i in (5, 6)] == [1, 1]
     chain.shutdown(keep_leg_torque=False)
@@ -346,13 +337,13 @@ def test_a_failed_watchdog_rearm_is_counted_and_logged(bus: Emulator) -> None:
     bus.drop_status(1, 3)
     chain.cycle(np.array(WHEELS), None)
     assert st.packet_errors == 1
-    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 1)
+    bus.set_register(3, ct.STATUS_RETURN_LEVEL, 1)
     chain.last_io -= chain.cfg.watchdog_ms / 1000.0
     warnings = len(logs)
     chain.cycle(np.array(WHEELS), None)
     assert st.packet_errors == 2 and st.responding
     assert [m for m in logs[warnings:] if m.startswith("[warn] ") and "servo ID 3" in m], logs[warnings:]
-    set_register(bus, 3, ct.STATUS_RETURN_LEVEL, 2)
+    bus.set_register(3, ct.STATUS_RETURN_LEVEL, 2)
     chain.shutdown(keep_leg_torque=False)
 
 
@@ -360,8 +351,7 @@ def test_each_leg_gets_the_profile_velocity_of_its_own_gear(bus: Emulator) -> No
     """leg_velocity 0.5 rad/s: gear 3 turns the motor at 1.5 rad/s = 14.32 rpm = 62.5 units of
     0.229 rpm (63), gear 2 at 1.0 rad/s = 9.55 rpm = 41.7 units (42), as test_driver_node's rig."""
     scales = (*(JointScale(1, 3.0, 0.0) for _ in range(5)), JointScale(1, 2.0, 0.0))
-    chain = ServoChain(chain_config(bus.port, scales=scales), lambda level, msg: None)
-    chain.connect(strict=True)
+    chain = new_chain(bus, scales=scales)
     assert [bus.value(i, ct.PROFILE_VELOCITY) for i in (5, 6)] == [63, 42]
     assert [bus.value(i, ct.VELOCITY_LIMIT) for i in (5, 6)] == [63, 42]
     chain.shutdown(keep_leg_torque=False)

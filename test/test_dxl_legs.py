@@ -209,8 +209,7 @@ def test_a_bus_watchdog_that_ran_out_unnoticed_is_rearmed(bus: Emulator) -> None
     logs: list[str] = []
     chain = new_chain(bus, logs, watchdog_ms=2500)  # no trip or gap re-arm but the planted one
     chain.connect(strict=True)
-    with bus.lock:  # wheel1 in bus watchdog error (Bus Watchdog reads -1, goals refused)
-        bus.servos[1].table[ct.BUS_WATCHDOG.address] = 0xFF
+    bus.set_register(1, ct.BUS_WATCHDOG, -1)  # wheel1 in bus watchdog error (goals refused)
     assert bus.value(1, ct.BUS_WATCHDOG) == -1
     assert drive(chain, None, lambda: bus.value(1, ct.GOAL_VELOCITY) == 125, wheels=[1.0, 0.0, 0.0, 0.0],
                  health=1), logs[-3:]

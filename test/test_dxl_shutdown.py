@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dxl_fixtures import IDS, LEG_SHAFTS, chain_config, emulated_bus
+from dxl_fixtures import IDS, LEG_SHAFTS, chain_config, emulated_bus, slave_fds
 
 from mirrax_control.dynamixel import control_table as ct
 from mirrax_control.dynamixel.bus import BusError
@@ -75,18 +75,6 @@ def test_shutdown_after_an_interrupted_transfer_stops_wheels_and_releases_torque
     print(f"\n{RUNS} of {RUNS} interrupted runs shut down cleanly; {inside_sdk} interrupts landed "
           "inside a dynamixel_sdk transfer")
     assert inside_sdk >= RUNS // 2  # the test exercises what it claims
-
-
-def slave_fds(path: str) -> int:
-    """How many descriptors of this process hold the pty's slave end open (the emulator's and
-    the chain's port)."""
-    count = 0
-    for fd in os.listdir("/proc/self/fd"):
-        try:
-            count += os.readlink(f"/proc/self/fd/{fd}") == path
-        except OSError:  # closed meanwhile
-            continue
-    return count
 
 
 @pytest.fixture

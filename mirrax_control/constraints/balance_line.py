@@ -72,7 +72,9 @@ class SupportLine:
         # The gap between two wheels' |y_b| closes at most at (L_i + L_j) phi_dot_max; a planner
         # widens the band by band_extra (m) so that its paths keep clear of the band's edge.
         reach = params.dt * float(np.max(params.u_lim[4:])) * model.wheel_distance
-        self._band = (reach + reach.min() + band_extra).tolist()
+        self._band_array = reach + reach.min() + band_extra
+        self._band_array.flags.writeable = False
+        self._band = self._band_array.tolist()  # _candidates' plain floats
         self._labels = [f"balance:support_line:W{w + 1}" for w in range(4)]
         self._curvature = line_curvature(model, params)
 
@@ -80,7 +82,7 @@ class SupportLine:
     def band(self) -> np.ndarray:
         """Per wheel (m): a wheel this much farther from the base link than the nearest is a
         candidate."""
-        return np.array(self._band)
+        return self._band_array
 
     def rows(self, state: KinematicState, obstacles: np.ndarray) -> Rows:
         wheels, h, grad = _candidates(state, self._margin, self._band)

@@ -104,6 +104,12 @@ class Emulator:
         with self.lock:
             return self.servos[dxl_id].shaft
 
+    def set_register(self, dxl_id: int, reg: ct.Register, value: int) -> None:
+        """Change a register in place (a fault, a setting another tool changed while running),
+        without the restart of poke."""
+        with self.lock:
+            self.servos[dxl_id]._set(reg, value)
+
     def poke(self, dxl_id: int, reg: ct.Register, value: int) -> None:
         """Set a register as another tool (Dynamixel Wizard) would have left it."""
         with self.lock:

@@ -145,11 +145,13 @@ class ValidityChecker:
     def _rows(self, q: np.ndarray) -> np.ndarray:
         """h - R(q) of every balance row at q (the support wheel's first)."""
         state = self._state(q)
-        return self._family(q, state).rows(state, _NO_OBSTACLES).h - self.ports.relaxation(state)
+        relaxation = self.ports.relaxation(state)
+        return self._family(q, relaxation).rows(state, _NO_OBSTACLES).h - relaxation
 
-    def _family(self, q: np.ndarray, state: KinematicState) -> SupportLine | SupportPolygon:
-        """The balance rows the planning value of q uses: the widened band's away from the ports."""
-        open_ = (self._open_rows is not None and not self.ports.relaxation(state)
+    def _family(self, q: np.ndarray, relaxation: float) -> SupportLine | SupportPolygon:
+        """The balance rows the planning value of q uses (relaxation: R(q)): the widened band's
+        away from the ports."""
+        open_ = (self._open_rows is not None and not relaxation
                  and not self.at_port(q[None], self.settings.margin_ramp)[0])
         return self._open_rows if open_ else self._balance_rows
 
@@ -263,7 +265,7 @@ class ValidityChecker:
             q = a + s * d
             state = self._state(q)
             relaxation = self.ports.relaxation(state)
-            family, level = self._family(q, state), self._balance_level(q)
+            family, level = self._family(q, relaxation), self._balance_level(q)
             if not line:
                 value = self._value(family.rows(state, _NO_OBSTACLES).h - relaxation)
                 return None if value > level else (value, max(0.0, level), _NO_BAND, _NO_BAND, _NO_BAND)
